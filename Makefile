@@ -1,0 +1,29 @@
+# The two commands of the README: `make demo` (the main job) and `make test` (the test suite).
+# Both run scripts/setup.sh first, which installs what is missing and is quick when nothing is.
+.PHONY: setup demo test test-all lint format
+
+VENV := .venv/bin
+
+setup:
+	@scripts/setup.sh
+
+# The benchmark demo arrives with the experiments; until then `make demo` checks the installation
+# (libLLVM, packages, one analytic Sionna RT trace).
+demo: setup
+	@echo "make demo: the benchmark demo is not built yet; running the installation self-check"
+	$(VENV)/meshtwin selfcheck
+
+test: setup
+	$(VENV)/python -m pytest
+
+# Also the slow tests (excluded from `make test`).
+test-all: setup
+	$(VENV)/python -m pytest -m "slow or not slow"
+
+lint: setup
+	$(VENV)/ruff check .
+	$(VENV)/ruff format --check .
+
+format: setup
+	$(VENV)/ruff check --fix .
+	$(VENV)/ruff format .

@@ -1,0 +1,93 @@
+"""The paper's angular power profile equations (Section II-B).
+
+Eq. 1 (reconstruction from measured beam powers): r = | sum_{k in top-K} y_k b_k |, K = 16.
+Eq. 2 (beam power from a profile): y_hat_k = b_k^T r.
+
+Missing measurements: a NaN beam power is treated as "not measured". It is never among the top-K
+of Eq. 1 (the K strongest *finite* powers are used; fewer when fewer are finite), and a sample
+whose powers are all NaN reconstructs to a profile of NaN, so that it cannot be mistaken for a
+measurement of zero power downstream.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from meshtwin.constants import NUM_ANGLE_BINS, PROFILE_TOP_K
+
+__all__ = ["profile_to_beam_powers", "reconstruct_profile"]
+
+
+def _check_patterns(patterns: ArrayLike) -> NDArray:
+    b = np.asarray(patterns, dtype=np.float64)
+    if b.ndim != 2 or b.shape[1] != NUM_ANGLE_BINS:
+        raise ValueError(
+            f"patterns: expected shape (num_beams, {NUM_ANGLE_BINS}), got {np.shape(patterns)}"
+        )
+    if not np.all(np.isfinite(b)) or np.any(b < 0):
+        raise ValueError("patterns must be finite, non-negative linear power gains")
+    return b
+
+
+def reconstruct_profile(powers: ArrayLike, patterns: ArrayLike, top_k: int = PROFILE_TOP_K) -> NDArray:
+    """Angular power profile from measured beam powers (the paper's Eq. 1).
+
+    Parameters
+    ----------
+    powers : array_like, shape (num_samples, num_beams)
+        Measured linear beam powers y_k (>= 0); NaN marks a missing measurement.
+    patterns : array_like, shape (num_beams, 180)
+        Beam power patterns b_k on the grid alpha_j = -90 + j deg.
+    top_k : int
+        Number K of strongest beams combined (16 in the paper); capped at num_beams.
+
+    Returns
+    -------
+    ndarray, shape (num_samples, 180)
+        Profiles r (linear); rows of NaN for samples without any finite power.
+    """
+    y = np.asarray(powers, dtype=np.float64)
+    b = _check_patterns(patterns)
+    if y.ndim != 2 or y.shape[1] != b.shape[0]:
+        raise ValueError(
+            f"powers: expected shape (num_samples, {b.shape[0]}) to match patterns, got {y.shape}"
+        )
+    if np.any(y < 0) or np.any(np.isinf(y)):
+        raise ValueError("powers must be finite linear powers >= 0 (NaN marks a missing beam)")
+    if int(top_k) < 1:
+        raise ValueError(f"top_k must be >= 1, got {top_k}")
+    k = min(int(top_k), y.shape[1])
+    finite = np.isfinite(y)
+    ranked = np.where(finite, y, -np.inf)
+    top = np.argpartition(-ranked, k - 1, axis=1)[:, :k]  # (num_samples, k)
+    weights = np.zeros_like(y)
+    rows = np.arange(y.shape[0])[:, None]
+    weights[rows, top] = np.where(finite[rows, top], y[rows, top], 0.0)
+    profile = np.abs(weights @ b)
+    profile[~finite.any(axis=1)] = np.nan
+    return profile
+
+
+def profile_to_beam_powers(profile: ArrayLike, patterns: ArrayLike) -> NDArray:
+    """Beam powers predicted from angular power profiles (the paper's Eq. 2).
+
+    Parameters
+    ----------
+    profile : array_like, shape (num_samples, 180)
+        Angular power profiles r (linear); a single profile of shape (180,) is accepted too.
+    patterns : array_like, shape (num_beams, 180)
+        Beam power patterns b_k.
+
+    Returns
+    -------
+    ndarray, shape (num_samples, num_beams)
+        y_hat_k = b_k^T r (shape (num_beams,) for a single profile).
+    """
+    r = np.asarray(profile, dtype=np.float64)
+    b = _check_patterns(patterns)
+    if r.shape[-1] != NUM_ANGLE_BINS or r.ndim not in (1, 2):
+        raise ValueError(
+            f"profile: expected shape (num_samples, {NUM_ANGLE_BINS}), got {np.shape(profile)}"
+        )
+    return r @ b.T

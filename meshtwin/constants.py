@@ -1,0 +1,119 @@
+"""Physical and system constants: the one home for numbers with units and sources.
+
+Sources are abbreviated as follows:
+
+* [paper]  "Vision-Assisted Digital Twin Creation for mmWave Beam Management" (``shared/paper``),
+  Sections II-III.
+* [DS6G]   DeepSense 6G scenarios 31-34 and the 2022 multi-modal beam prediction challenge
+  (``shared/notes/deepsense6g-format.md``).
+* [NIMA]   NIMA TR8350.2, "World Geodetic System 1984", 3rd ed. (2000), Table 3.1.
+* [38.901] 3GPP TR 38.901 V17.0.0, Table 7.3-1 (antenna element radiation pattern).
+* [SI]     SI brochure, 9th ed. (2019): exact defining constant.
+"""
+
+from __future__ import annotations
+
+from types import MappingProxyType
+
+# --- Radio --------------------------------------------------------------------------------------
+
+#: Speed of light in vacuum [m/s]. [SI]
+SPEED_OF_LIGHT_M_S: float = 299_792_458.0
+
+#: Carrier frequency [Hz]: DeepSense 6G testbed 5 operates at 60 GHz. [paper, DS6G]
+CARRIER_FREQUENCY_HZ: float = 60e9
+
+#: Carrier wavelength [m] (about 5.0 mm).
+WAVELENGTH_M: float = SPEED_OF_LIGHT_M_S / CARRIER_FREQUENCY_HZ
+
+# --- Antenna array ------------------------------------------------------------------------------
+
+#: Number of elements of the BS uniform linear array. [paper: "16-element ULA"]
+NUM_ANTENNAS: int = 16
+
+#: Element spacing of the ULA [wavelengths]: half-wavelength. [paper]
+ELEMENT_SPACING_WAVELENGTHS: float = 0.5
+
+#: Half-power beamwidth of the element's horizontal pattern [deg]. [38.901]
+ELEMENT_HPBW_DEG: float = 65.0
+
+#: Maximum attenuation (front-to-back floor) of the element pattern [dB]. [38.901]
+ELEMENT_MAX_ATTENUATION_DB: float = 30.0
+
+#: Maximum directional gain of the element [dBi]. [38.901]
+ELEMENT_MAX_GAIN_DBI: float = 8.0
+
+# --- Codebooks ----------------------------------------------------------------------------------
+
+#: Number of narrow (L2) beams. [paper, DS6G]
+NUM_L2_BEAMS: int = 64
+
+#: Number of wide (L1) beams. [paper: "a CB with size 6 covering the same angular domain"]
+NUM_L1_BEAMS: int = 6
+
+#: Angular span of the codebooks' steering directions [deg], (min, max). [paper: -50..50 deg]
+CODEBOOK_SPAN_DEG: tuple[float, float] = (-50.0, 50.0)
+
+#: Active elements of the sub-array that forms each L1 beam (see :mod:`meshtwin.beams.codebook`).
+#: 4 elements give a 26 deg broadside half-power beamwidth (0.886 * 2 / 4 rad), wide enough that
+#: adjacent L1 beams, 16.7 deg apart, cross above -3 dB of their peaks over the whole span.
+L1_SUBARRAY_ELEMENTS: int = 4
+
+# --- Angular grid -------------------------------------------------------------------------------
+
+#: Number of one-degree azimuth bins of the angular power profile. [paper: N_angles = 180]
+NUM_ANGLE_BINS: int = 180
+
+#: Azimuth of the first bin [deg]: alpha_j = ANGLE_GRID_START_DEG + j * ANGLE_BIN_WIDTH_DEG.
+ANGLE_GRID_START_DEG: float = -90.0
+
+#: Width of one azimuth bin [deg]. [paper: "spatial sampling of 1 deg"]
+ANGLE_BIN_WIDTH_DEG: float = 1.0
+
+#: Receiver angular resolution alpha_HW of s(alpha) = sinc(alpha / alpha_HW) [deg]. [paper, Alg. 1]
+ALPHA_HW_DEG: float = 10.0
+
+#: Number of strongest beams combined by the profile reconstruction (Eq. 1). [paper: K = 16]
+PROFILE_TOP_K: int = 16
+
+# --- Camera -------------------------------------------------------------------------------------
+
+#: Camera image width [px]. [paper, DS6G]
+IMAGE_WIDTH_PX: int = 960
+
+#: Camera image height [px]. [paper, DS6G]
+IMAGE_HEIGHT_PX: int = 540
+
+#: Camera horizontal field of view [deg]. [paper; not confirmed by a public DeepSense file]
+CAMERA_HFOV_DEG: float = 110.0
+
+# --- Point-reflector twin -----------------------------------------------------------------------
+
+#: Reflectance gamma of a point reflector per object class (linear, dimensionless). [paper, III-B]
+REFLECTANCE_BY_CLASS: MappingProxyType[str, float] = MappingProxyType(
+    {"tree": 0.3, "car": 1.0, "pole": 0.6}
+)
+
+# --- Metrics ------------------------------------------------------------------------------------
+
+#: Number of ranked predictions the DBA score averages over (Y_1..Y_3). [DS6G]
+DBA_MAX_K: int = 3
+
+#: Beam-distance normalisation Delta of the DBA score [beams]. [DS6G]
+DBA_DELTA: int = 5
+
+# --- Geodesy ------------------------------------------------------------------------------------
+
+#: WGS-84 semi-major axis [m]. [NIMA]
+WGS84_A_M: float = 6_378_137.0
+
+#: WGS-84 flattening (dimensionless). [NIMA]
+WGS84_F: float = 1.0 / 298.257223563
+
+#: WGS-84 first eccentricity squared (dimensionless), e^2 = f (2 - f).
+WGS84_E2: float = WGS84_F * (2.0 - WGS84_F)
+
+#: WGS-84 semi-minor axis [m], b = a (1 - f).
+WGS84_B_M: float = WGS84_A_M * (1.0 - WGS84_F)
+
+__all__ = [name for name in dir() if name.isupper()]
