@@ -1,4 +1,4 @@
-"""meshtwin: radio digital twins of a mmWave base station's surroundings, built from one camera image.
+"""meshtwin: radio digital twins of a mmWave BS's surroundings, built from one camera image.
 
 Importing the package only configures the libLLVM that Dr.Jit will use (see :mod:`meshtwin._llvm`);
 every stage is imported on demand, e.g. ``from meshtwin import beams``.

@@ -1,15 +1,16 @@
 """Find a libLLVM that Dr.Jit 1.5 (the JIT under Sionna RT 2.2) can use, and point Dr.Jit at it.
 
-Dr.Jit's LLVM backend loads libLLVM at run time from ``DRJIT_LIBLLVM_PATH``. Dr.Jit 1.5 aborts the
-whole process on LLVM 15 and 16 ("LLVM ERROR: Cannot select ... fmaximum"); LLVM 19 and 22 were seen to
-work, 17 and 18 are untested. :func:`configure` runs when :mod:`meshtwin` is imported, before anything
-imports drjit, mitsuba or sionna, and sets ``DRJIT_LIBLLVM_PATH`` to the newest usable library unless the
-user already set it. :func:`require_usable_llvm` is called on the first use of Sionna and raises
-:class:`LLVMNotFoundError` with the package to install when no usable library was found.
+Dr.Jit's LLVM backend loads libLLVM at run time from ``DRJIT_LIBLLVM_PATH``. Dr.Jit 1.5 aborts
+the whole process on LLVM 15 and 16 ("LLVM ERROR: Cannot select ... fmaximum"); LLVM 19 and 22
+were seen to work, 17 and 18 are untested. :func:`configure` runs when :mod:`meshtwin` is
+imported, before anything imports drjit, mitsuba or sionna, and sets ``DRJIT_LIBLLVM_PATH`` to the
+newest usable library unless the user already set it. :func:`require_usable_llvm` is called on
+the first use of Sionna and raises :class:`LLVMNotFoundError` with the package to install when no
+usable library was found.
 
 This module uses the standard library only, so the set-up script can run it before the virtual
-environment exists: ``python3 meshtwin/_llvm.py`` prints the library it would use, or exits with 1 and
-says what to install.
+environment exists: ``python3 meshtwin/_llvm.py`` prints the library it would use, or exits
+with 1 and says what to install.
 """
 
 from __future__ import annotations
@@ -156,7 +157,9 @@ def find_llvm_libraries(
     if search_dirs is None:
         listed = os.environ.get(SEARCH_ENV_VAR)
         search_dirs = (
-            [d for d in listed.split(os.pathsep) if d] if listed is not None else DEFAULT_SEARCH_DIRS
+            [d for d in listed.split(os.pathsep) if d]
+            if listed is not None
+            else DEFAULT_SEARCH_DIRS
         )
     dirs = _expand(search_dirs)
     by_version: dict[int, LLVMLibrary] = {}
@@ -257,7 +260,9 @@ def require_usable_llvm(current: LLVMStatus | None = None) -> str:
         return st.path
     if st.path is None:
         seen = ", ".join(f"LLVM {lib.version} ({lib.path})" for lib in st.found) or "none"
-        raise LLVMNotFoundError(f"No usable libLLVM found (seen: {seen}). {problem} {_install_hint()}")
+        raise LLVMNotFoundError(
+            f"No usable libLLVM found (seen: {seen}). {problem} {_install_hint()}"
+        )
     return st.path
 
 

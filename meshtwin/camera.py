@@ -170,7 +170,9 @@ def pixel_to_ray(uv_px: ArrayLike, intrinsics: CameraIntrinsics) -> NDArray:
     return d / np.linalg.norm(d, axis=-1, keepdims=True)
 
 
-def depth_to_points(depth_m: ArrayLike, intrinsics: CameraIntrinsics, kind: str = "range") -> NDArray:
+def depth_to_points(
+    depth_m: ArrayLike, intrinsics: CameraIntrinsics, kind: str = "range"
+) -> NDArray:
     """Back-project a depth image into camera-frame 3-D points.
 
     Parameters
@@ -192,7 +194,8 @@ def depth_to_points(depth_m: ArrayLike, intrinsics: CameraIntrinsics, kind: str 
     expected = (intrinsics.height_px, intrinsics.width_px)
     if depth.shape != expected:
         raise ValueError(
-            f"depth_to_points(depth_m): expected shape {expected} (height, width), got {depth.shape}"
+            f"depth_to_points(depth_m): expected shape {expected} (height, width), "
+            f"got {depth.shape}"
         )
     if kind not in ("range", "z"):
         raise ValueError(f"depth_to_points(kind): expected 'range' or 'z', got {kind!r}")
@@ -439,5 +442,5 @@ class Camera:
         return pixel_to_ray(uv_px, self.intrinsics) @ self.pose.rotation.T
 
     def depth_to_world(self, depth_m: ArrayLike, kind: str = "range") -> NDArray:
-        """Back-project a depth image (H, W) [m] into ENU points (H, W, 3) [m]; NaN where invalid."""
+        """Back-project a depth image (H, W) [m] to ENU points (H, W, 3) [m]; NaN where invalid."""
         return self.camera_to_world(depth_to_points(depth_m, self.intrinsics, kind))

@@ -38,9 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
         description=_DESCRIPTION,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument(
-        "--version", action="version", version=f"meshtwin {meshtwin.__version__}"
-    )
+    parser.add_argument("--version", action="version", version=f"meshtwin {meshtwin.__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     p = sub.add_parser(
         "selfcheck",

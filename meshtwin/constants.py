@@ -55,8 +55,8 @@ NUM_L1_BEAMS: int = 6
 CODEBOOK_SPAN_DEG: tuple[float, float] = (-50.0, 50.0)
 
 #: Active elements of the sub-array that forms each L1 beam (see :mod:`meshtwin.beams.codebook`).
-#: 4 elements give a 26 deg broadside half-power beamwidth (0.886 * 2 / 4 rad), wide enough that
-#: adjacent L1 beams, 16.7 deg apart, cross above -3 dB of their peaks over the whole span.
+#: 4 elements give a 26 deg broadside half-power beamwidth (0.886 * 2 / 4 rad): the array factors of
+#: adjacent L1 beams, 16.7 deg apart, cross 1.2 dB below their peaks, so the 6 beams cover the span.
 L1_SUBARRAY_ELEMENTS: int = 4
 
 # --- Angular grid -------------------------------------------------------------------------------

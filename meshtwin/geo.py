@@ -87,7 +87,7 @@ def ecef_to_geodetic(xyz_m: ArrayLike) -> tuple[NDArray, NDArray, NDArray]:
 
 
 def _enu_rotation(ref_lat_deg: float, ref_lon_deg: float) -> NDArray:
-    """Rows are the east, north and up unit vectors at the reference point, in ECEF. Shape (3, 3)."""
+    """Rows: the east, north and up unit vectors at the reference point, in ECEF. Shape (3, 3)."""
     lat, lon = np.radians(ref_lat_deg), np.radians(ref_lon_deg)
     sl, cl, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
     return np.array(
@@ -176,7 +176,7 @@ def enu_to_latlon(
     up = np.zeros(enu.shape[:-1])
     for _ in range(4):
         full = np.concatenate([enu, up[..., None]], axis=-1)
-        lat, lon, h = ecef_to_geodetic(origin + full @ rot)
+        _, _, h = ecef_to_geodetic(origin + full @ rot)
         up = up - (h - ref_height_m)
     full = np.concatenate([enu, up[..., None]], axis=-1)
     return ecef_to_geodetic(origin + full @ rot)

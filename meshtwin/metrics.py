@@ -79,7 +79,9 @@ def _labelled(ranked_pred: ArrayLike, true_beam: ArrayLike, k: int, name: str):
     pred = np.asarray(ranked_pred)
     true = np.asarray(true_beam)
     if pred.ndim != 2:
-        raise ValueError(f"{name}: ranked_pred must have shape (num_samples, >= {k}), got {pred.shape}")
+        raise ValueError(
+            f"{name}: ranked_pred must have shape (num_samples, >= {k}), got {pred.shape}"
+        )
     if pred.shape[1] < k:
         raise ValueError(
             f"{name}: ranked_pred has {pred.shape[1]} predictions per sample, needs >= {k}"
@@ -156,7 +158,9 @@ def dba_by_group(
     if "overall" in set(g):
         raise ValueError("groups: 'overall' is reserved for the pooled score")
     true = np.asarray(true_beam)
-    out = {name: dba_score(pred[g == name], true[g == name], max_k, delta) for name in sorted(set(g))}
+    out = {
+        name: dba_score(pred[g == name], true[g == name], max_k, delta) for name in sorted(set(g))
+    }
     out["overall"] = dba_score(pred, true, max_k, delta)
     return out
 
@@ -215,6 +219,21 @@ def power_loss_db(powers: ArrayLike, ranked_pred: ArrayLike, k: int = 1) -> NDAr
     return loss
 
 
+def _percentile(values: NDArray, q: float) -> float:
+    """numpy's default (linear) percentile, but exact when some values are +inf.
+
+    Interpolating towards an infinite loss gives an infinite loss (numpy would give NaN and warn).
+    """
+    if not 0.0 <= float(q) <= 100.0:
+        raise ValueError(f"percentile must lie in [0, 100], got {q}")
+    v = np.sort(values)
+    pos = float(q) / 100.0 * (v.size - 1)
+    lo, hi = int(np.floor(pos)), int(np.ceil(pos))
+    if np.isinf(v[hi]):
+        return float(v[lo]) if pos == lo else float("inf")
+    return float(v[lo] + (v[hi] - v[lo]) * (pos - lo))
+
+
 def power_loss_percentiles(
     loss_db: ArrayLike, percentiles: Sequence[float] = (50.0, 95.0)
 ) -> dict[str, float]:
@@ -229,7 +248,7 @@ def power_loss_percentiles(
     ok = ~np.isnan(loss)
     if not ok.any():
         raise ValueError("power_loss_percentiles: no sample has a defined power loss")
-    out = {f"p{q:g}": float(np.percentile(loss[ok], q)) for q in percentiles}
+    out = {f"p{q:g}": _percentile(loss[ok], q) for q in percentiles}
     out["n"] = int(ok.sum())
     out["n_undefined"] = int((~ok).sum())
     return out

@@ -1,4 +1,4 @@
-"""Installation self-check: the libLLVM, the imports, and one Sionna RT trace against an analytic answer.
+"""Installation self-check: libLLVM, imports, and one Sionna RT trace against an analytic answer.
 
 The trace is a 40 x 10 m metal wall in the plane y = 10 m, a transmitter at (0, 0, 2) m and a
 receiver at (10, 0, 2) m, both isotropic, at 60 GHz. The line of sight must arrive after
@@ -117,9 +117,7 @@ def _trace_check() -> list[CheckResult]:
         ("reflection azimuth [deg]", phi[1], np.degrees(np.arctan2(20.0, 10.0)), 0.1),
     ]
     out = [
-        CheckResult(
-            f"sionna {name}", abs(got - want) <= tol, f"{got:.4f} (analytic {want:.4f})"
-        )
+        CheckResult(f"sionna {name}", abs(got - want) <= tol, f"{got:.4f} (analytic {want:.4f})")
         for name, got, want, tol in checks
     ]
     out.append(CheckResult("sionna trace time", True, f"{elapsed:.2f} s (includes JIT compile)"))

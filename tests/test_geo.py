@@ -75,7 +75,7 @@ def test_vectorised_shapes():
     lat = np.full((4, 5), REF[0]) + np.linspace(0, 1e-3, 20).reshape(4, 5)
     enu = latlon_to_enu(lat, np.full((4, 5), REF[1]), *REF)
     assert enu.shape == (4, 5, 3)
-    lat2, lon2, h2 = ecef_to_geodetic(geodetic_to_ecef(lat, REF[1]))
+    lat2, _, _ = ecef_to_geodetic(geodetic_to_ecef(lat, REF[1]))
     np.testing.assert_allclose(lat2, lat, atol=1e-12)
 
 

@@ -1,9 +1,10 @@
 """The BS's uniform linear array: angular grid, steering vectors and the element pattern.
 
 The array lies along the BS frame's y axis (left of the boresight), centred on the origin, with
-element n at y_n = (n - (N - 1) / 2) * d, d in wavelengths. A plane wave arriving from azimuth alpha
-and elevation e has the per-element response a_n = exp(+j 2 pi d (n - (N - 1) / 2) sin(alpha) cos(e)),
-the same phase convention as Sionna RT's synthetic arrays (exp(+j 2 pi / lambda r_n . k)).
+element n at y_n = (n - (N - 1) / 2) * d, d in wavelengths. A plane wave arriving from azimuth
+alpha and elevation e has the per-element response
+a_n = exp(+j 2 pi d (n - (N - 1) / 2) sin(alpha) cos(e)), the same phase convention as Sionna RT's
+synthetic arrays (exp(+j 2 pi / lambda r_n . k)).
 """
 
 from __future__ import annotations

@@ -6,8 +6,10 @@
 * **L1** (wide): 6 beams formed physically by exciting only a centred sub-array of M = 4 elements
   (the others get weight 0), steered to the centres of 6 equal sectors of the same span:
   w = a_M(phi_i) / sqrt(M). A 4-element array has a 26 deg half-power beamwidth at broadside, so
-  neighbouring L1 beams (16.7 deg apart) overlap above their -3 dB points, at the cost of 6 dB less
-  peak gain than an L2 beam. The sub-array size is configurable.
+  the array factors of neighbouring L1 beams (16.7 deg apart) cross 1.2 dB below their peaks, at
+  the cost of 6 dB less peak gain than an L2 beam. The sub-array size is configurable.
+  With the element pattern multiplied in, the outer L1 beams peak further inside the span than
+  their steering directions (at -33 and +33 deg instead of -41.7 and +41.7 deg).
 
 A beam's *pattern* is its receive power gain over the azimuth grid, linear and dimensionless:
 b_k(alpha_j) = |w_k^H a(alpha_j)|^2 g_e(alpha_j), the array factor times the element gain (peak N
@@ -77,14 +79,18 @@ class Codebook:
         steer = np.asarray(self.steering_deg, dtype=np.float64)
         pat = np.asarray(self.patterns, dtype=np.float64)
         if steer.ndim != 1 or steer.size == 0:
-            raise ValueError(f"Codebook.steering_deg: expected shape (num_beams,), got {steer.shape}")
+            raise ValueError(
+                f"Codebook.steering_deg: expected shape (num_beams,), got {steer.shape}"
+            )
         if pat.shape != (steer.size, NUM_ANGLE_BINS):
             raise ValueError(
                 f"Codebook.patterns: expected shape ({steer.size}, {NUM_ANGLE_BINS}), "
                 f"got {pat.shape}"
             )
         if not np.all(np.isfinite(pat)) or np.any(pat < 0):
-            raise ValueError("Codebook.patterns must be finite and non-negative (linear power gain)")
+            raise ValueError(
+                "Codebook.patterns must be finite and non-negative (linear power gain)"
+            )
         object.__setattr__(self, "steering_deg", steer)
         object.__setattr__(self, "patterns", pat)
         if self.weights is not None:
@@ -120,7 +126,8 @@ class Codebook:
         h = np.asarray(channel)
         if h.shape[-1] != self.weights.shape[1]:
             raise ValueError(
-                f"channel: expected last dimension {self.weights.shape[1]} (antennas), got {h.shape}"
+                f"channel: expected last dimension {self.weights.shape[1]} (antennas), "
+                f"got shape {h.shape}"
             )
         return np.abs(h @ self.weights.conj().T) ** 2
 
@@ -226,7 +233,8 @@ def l1_codebook(
     m = int(subarray_elements)
     if not 1 <= m <= int(num_antennas):
         raise ValueError(
-            f"subarray_elements must lie in [1, num_antennas={num_antennas}], got {subarray_elements}"
+            f"subarray_elements must lie in [1, num_antennas={num_antennas}], "
+            f"got {subarray_elements}"
         )
     lo, hi = _check_span(span_deg)
     width = (hi - lo) / num_beams
@@ -329,7 +337,9 @@ def load_patterns(path: str | os.PathLike[str], name: str = "measured") -> Codeb
         try:
             table = np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2)
         except ValueError as err:
-            raise ValueError(f"{p}: not a numeric CSV of azimuth_deg, beam_0, beam_1, ...: {err}")
+            raise ValueError(
+                f"{p}: not a numeric CSV of azimuth_deg, beam_0, beam_1, ...: {err}"
+            ) from None
         if table.shape[1] < 2:
             raise ValueError(f"{p}: expected at least two columns (azimuth_deg, beam_0, ...)")
         az, pat = table[:, 0], table[:, 1:].T

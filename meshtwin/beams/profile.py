@@ -30,7 +30,9 @@ def _check_patterns(patterns: ArrayLike) -> NDArray:
     return b
 
 
-def reconstruct_profile(powers: ArrayLike, patterns: ArrayLike, top_k: int = PROFILE_TOP_K) -> NDArray:
+def reconstruct_profile(
+    powers: ArrayLike, patterns: ArrayLike, top_k: int = PROFILE_TOP_K
+) -> NDArray:
     """Angular power profile from measured beam powers (the paper's Eq. 1).
 
     Parameters
