@@ -76,6 +76,12 @@ ALPHA_HW_DEG: float = 10.0
 #: Number of strongest beams combined by the profile reconstruction (Eq. 1). [paper: K = 16]
 PROFILE_TOP_K: int = 16
 
+# --- UE -----------------------------------------------------------------------------------------
+
+#: Default UE antenna height above the ground [m]: a roof-mounted antenna on a car, as in
+#: DeepSense 6G's testbed (the transmitter rides on the vehicle's roof).
+UE_ANTENNA_HEIGHT_M: float = 1.6
+
 # --- Camera -------------------------------------------------------------------------------------
 
 #: Camera image width [px]. [paper, DS6G]

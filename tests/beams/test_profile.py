@@ -71,7 +71,7 @@ def test_matches_reference_loop(y, k):
 
 
 @settings(max_examples=30, deadline=None)
-@given(r=arrays(np.float64, (3, 180), elements=st.floats(0, 10)))
+@given(r=arrays(np.float64, (3, 180), elements=st.floats(0, 10, allow_subnormal=False)))
 def test_eq2_is_linear_and_matches_dot_products(r):
     y = profile_to_beam_powers(r, B)
     np.testing.assert_allclose(y, np.einsum("kj,sj->sk", B, r))

@@ -1,0 +1,629 @@
+"""The site file: what the DeepSense 6G data does not record about a base station.
+
+Real DeepSense 6G scenarios hold the BS's GPS fix but no heading, no height, no camera
+calibration and no beam patterns; a *site file* supplies them. Synthetic scenarios write one
+beside their data (``<scenario>/site.json``).
+
+Schema (JSON, ``"format": "meshtwin-site/1"``)::
+
+    {
+      "format": "meshtwin-site/1",           # optional; if present it must be exactly this
+      "name": "scenario31",                  # required
+      "bs": {
+        "latitude_deg": 33.42031,            # required, WGS-84, in [-90, 90]
+        "longitude_deg": -111.92911,         # required, WGS-84, in [-180, 180]
+        "height_m": 5.0,                     # required, array centre above the ground, >= 0
+        "heading_deg": 90.0                  # required, compass bearing of the boresight
+      },
+      "camera": {
+        "width_px": 960, "height_px": 540,   # image size
+        "hfov_deg": 110.0,                   # horizontal field of view, in (0, 180)
+        "tilt_deg": 0.0,                     # down-tilt, in [-90, 90]
+        "roll_deg": 0.0,                     # roll, clockwise seen from behind the camera
+        "offset_m": [0.0, 0.0, 0.0]          # camera centre in the BS frame (boresight, left, up)
+      },
+      "array": {
+        "num_antennas": 16, "spacing_wavelengths": 0.5,
+        "element_pattern": "tr38901",        # or "iso"
+        "carrier_frequency_hz": 60e9
+      },
+      "codebook": {
+        "l2": {"num_beams": 64, "span_deg": [-50.0, 50.0], "spacing": "angle"},  # or "sine"
+        "l1": {"num_beams": 6, "subarray_elements": 4},
+        "patterns_file": "patterns.npz"      # optional, relative to the site file
+      },
+      "ue": {"antenna_height_m": 1.6}
+    }
+
+Every key but ``name`` and the four ``bs`` keys is optional and defaults to
+:mod:`meshtwin.constants` (the values shown). Unknown keys are rejected, named by their dotted
+path (``camera.fov``). The L1 codebook spans the same ``span_deg`` as the L2 codebook. With
+``patterns_file`` (read by :func:`meshtwin.beams.load_patterns`) the L2 codebook holds the measured
+patterns instead of synthetic ones, and the file must hold ``codebook.l2.num_beams`` patterns.
+
+Frames: the world ENU frame's origin is the ground point below the BS, so the BS sits at
+(0, 0, height_m); the camera shares the BS heading, adds its tilt and roll and sits at the BS
+position plus ``offset_m`` expressed in the BS frame (:meth:`meshtwin.camera.Camera.on_bs`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from meshtwin._io import atomic_write
+from meshtwin.beams.array import ELEMENT_PATTERNS
+from meshtwin.beams.codebook import Codebook, l1_codebook, l2_codebook, load_patterns
+from meshtwin.camera import BSPose, Camera, CameraIntrinsics
+from meshtwin.constants import (
+    CAMERA_HFOV_DEG,
+    CARRIER_FREQUENCY_HZ,
+    CODEBOOK_SPAN_DEG,
+    ELEMENT_SPACING_WAVELENGTHS,
+    IMAGE_HEIGHT_PX,
+    IMAGE_WIDTH_PX,
+    L1_SUBARRAY_ELEMENTS,
+    NUM_ANTENNAS,
+    NUM_L1_BEAMS,
+    NUM_L2_BEAMS,
+    UE_ANTENNA_HEIGHT_M,
+)
+
+__all__ = ["SITE_FORMAT", "Site", "load_site", "save_site", "site_from_dict"]
+
+#: Value of the site file's ``format`` key.
+SITE_FORMAT = "meshtwin-site/1"
+
+
+_MISSING = object()
+
+
+# --- Key table: one entry per JSON key, shared by the file parser and Site's own checks ----------
+
+
+@dataclasses.dataclass(frozen=True)
+class _Key:
+    """One key of the site file.
+
+    ``path`` is the dotted JSON path, ``field`` the :class:`Site` attribute, ``kind`` the JSON type
+    (``"str"``, ``"int"``, ``"number"``, ``"numbers2"``, ``"numbers3"``), ``ok`` the value check on
+    the normalised value and ``expected`` its description for error messages.
+    """
+
+    path: str
+    field: str
+    kind: str
+    ok: Callable[[Any], bool]
+    expected: str
+    default: Any = _MISSING
+
+
+def _finite(x: float) -> bool:
+    return math.isfinite(x)
+
+
+_KEYS: tuple[_Key, ...] = (
+    _Key("name", "name", "str", lambda v: v != "", "a non-empty string"),
+    _Key(
+        "bs.latitude_deg",
+        "bs_latitude_deg",
+        "number",
+        lambda v: _finite(v) and -90.0 <= v <= 90.0,
+        "a latitude in [-90, 90] deg",
+    ),
+    _Key(
+        "bs.longitude_deg",
+        "bs_longitude_deg",
+        "number",
+        lambda v: _finite(v) and -180.0 <= v <= 180.0,
+        "a longitude in [-180, 180] deg",
+    ),
+    _Key(
+        "bs.height_m",
+        "bs_height_m",
+        "number",
+        lambda v: _finite(v) and v >= 0.0,
+        "a finite height >= 0 m",
+    ),
+    _Key("bs.heading_deg", "bs_heading_deg", "number", _finite, "a finite compass bearing [deg]"),
+    _Key(
+        "camera.width_px",
+        "image_width_px",
+        "int",
+        lambda v: v > 0,
+        "a positive integer [px]",
+        IMAGE_WIDTH_PX,
+    ),
+    _Key(
+        "camera.height_px",
+        "image_height_px",
+        "int",
+        lambda v: v > 0,
+        "a positive integer [px]",
+        IMAGE_HEIGHT_PX,
+    ),
+    _Key(
+        "camera.hfov_deg",
+        "hfov_deg",
+        "number",
+        lambda v: _finite(v) and 0.0 < v < 180.0,
+        "a field of view in (0, 180) deg",
+        CAMERA_HFOV_DEG,
+    ),
+    _Key(
+        "camera.tilt_deg",
+        "camera_tilt_deg",
+        "number",
+        lambda v: _finite(v) and -90.0 <= v <= 90.0,
+        "a down-tilt in [-90, 90] deg",
+        0.0,
+    ),
+    _Key("camera.roll_deg", "camera_roll_deg", "number", _finite, "a finite roll [deg]", 0.0),
+    _Key(
+        "camera.offset_m",
+        "camera_offset_bs_m",
+        "numbers3",
+        lambda v: all(_finite(x) for x in v),
+        "3 finite numbers [m] (boresight, left, up)",
+        (0.0, 0.0, 0.0),
+    ),
+    _Key(
+        "array.num_antennas",
+        "num_antennas",
+        "int",
+        lambda v: v > 0,
+        "a positive integer",
+        NUM_ANTENNAS,
+    ),
+    _Key(
+        "array.spacing_wavelengths",
+        "spacing_wavelengths",
+        "number",
+        lambda v: _finite(v) and v > 0.0,
+        "a positive spacing [wavelengths]",
+        ELEMENT_SPACING_WAVELENGTHS,
+    ),
+    _Key(
+        "array.element_pattern",
+        "element_pattern",
+        "str",
+        lambda v: v in ELEMENT_PATTERNS,
+        f"one of {list(ELEMENT_PATTERNS)}",
+        "tr38901",
+    ),
+    _Key(
+        "array.carrier_frequency_hz",
+        "carrier_frequency_hz",
+        "number",
+        lambda v: _finite(v) and v > 0.0,
+        "a positive frequency [Hz]",
+        CARRIER_FREQUENCY_HZ,
+    ),
+    _Key(
+        "codebook.l2.num_beams",
+        "l2_num_beams",
+        "int",
+        lambda v: v > 0,
+        "a positive integer",
+        NUM_L2_BEAMS,
+    ),
+    _Key(
+        "codebook.l2.span_deg",
+        "l2_span_deg",
+        "numbers2",
+        lambda v: all(_finite(x) for x in v) and -90.0 < v[0] < v[1] < 90.0,
+        "[min, max] with -90 < min < max < 90 deg",
+        tuple(float(s) for s in CODEBOOK_SPAN_DEG),
+    ),
+    _Key(
+        "codebook.l2.spacing",
+        "l2_spacing",
+        "str",
+        lambda v: v in ("angle", "sine"),
+        "one of ['angle', 'sine']",
+        "angle",
+    ),
+    _Key(
+        "codebook.l1.num_beams",
+        "l1_num_beams",
+        "int",
+        lambda v: v > 0,
+        "a positive integer",
+        NUM_L1_BEAMS,
+    ),
+    _Key(
+        "codebook.l1.subarray_elements",
+        "l1_subarray_elements",
+        "int",
+        lambda v: v > 0,
+        "a positive integer (at most array.num_antennas)",
+        L1_SUBARRAY_ELEMENTS,
+    ),
+    _Key(
+        "ue.antenna_height_m",
+        "ue_antenna_height_m",
+        "number",
+        lambda v: _finite(v) and v >= 0.0,
+        "a finite height >= 0 m",
+        UE_ANTENNA_HEIGHT_M,
+    ),
+)
+
+#: ``codebook.patterns_file`` is handled apart: it is a path, relative to the site file.
+_PATTERNS_KEY = "codebook.patterns_file"
+_TOP_KEYS = ("format", "name", "bs", "camera", "array", "codebook", "ue")
+_SECTIONS = ("bs", "camera", "array", "codebook", "codebook.l2", "codebook.l1", "ue")
+
+
+def _normalise(value: Any, kind: str) -> Any:
+    """Coerce a Python value to the key's canonical type; raise TypeError/ValueError if it can't."""
+    if kind == "str":
+        if not isinstance(value, str):
+            raise TypeError
+        return value
+    if isinstance(value, (bool, np.bool_)):
+        raise TypeError
+    if kind == "int":
+        if isinstance(value, (int, np.integer)):
+            return int(value)
+        raise TypeError
+    if kind == "number":
+        if isinstance(value, (int, float, np.integer, np.floating)):
+            return float(value)
+        raise TypeError
+    size = 2 if kind == "numbers2" else 3
+    if isinstance(value, (str, bytes)):
+        raise TypeError
+    seq = tuple(value)
+    if len(seq) != size:
+        raise TypeError
+    return tuple(_normalise(x, "number") for x in seq)
+
+
+def _describe_kind(kind: str) -> str:
+    return {
+        "str": "a string",
+        "int": "an integer",
+        "number": "a number",
+        "numbers2": "a list of 2 numbers",
+        "numbers3": "a list of 3 numbers",
+    }[kind]
+
+
+# --- Site ---------------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class Site:
+    """A base-station site: GPS fix, pose, camera, array and codebooks.
+
+    The init fields are the site file's parameters (see the module docstring for their keys and
+    defaults); :attr:`bs`, :attr:`camera`, :attr:`l2` and :attr:`l1` are built from them on
+    construction (``dataclasses.replace`` rebuilds them). Two sites are equal when their parameters
+    are.
+
+    Attributes
+    ----------
+    name : str
+        Site (scenario) name.
+    bs_latitude_deg, bs_longitude_deg : float
+        WGS-84 GPS fix of the BS [deg]; the world ENU frame's origin is the ground below it.
+    bs_height_m : float
+        Height of the array centre above the ground [m].
+    bs_heading_deg : float
+        Compass bearing of the boresight [deg], clockwise from north.
+    image_width_px, image_height_px : int
+        Camera image size [px].
+    hfov_deg : float
+        Camera horizontal field of view [deg].
+    camera_tilt_deg, camera_roll_deg : float
+        Camera down-tilt and roll [deg] relative to the BS frame.
+    camera_offset_bs_m : tuple of 3 float
+        Camera centre relative to the array centre in the BS frame (boresight, left, up) [m].
+    num_antennas : int
+        ULA size N.
+    spacing_wavelengths : float
+        Element spacing [wavelengths].
+    element_pattern : {"tr38901", "iso"}
+        Element pattern multiplied into the synthetic beam patterns.
+    carrier_frequency_hz : float
+        Carrier frequency [Hz].
+    l2_num_beams : int
+        Number of L2 beams.
+    l2_span_deg : tuple of 2 float
+        Steering directions of the first and last L2 beam [deg]; also the L1 sectors' span.
+    l2_spacing : {"angle", "sine"}
+        L2 steering directions equally spaced in angle or in sine.
+    l1_num_beams, l1_subarray_elements : int
+        Number of L1 beams and active elements of their sub-array.
+    patterns_path : Path or None
+        Measured L2 beam patterns (absolute path; ``.npz`` or ``.csv``), or None for synthetic
+        patterns.
+    ue_antenna_height_m : float
+        UE antenna height above the ground [m].
+    bs : BSPose
+        Derived: position (0, 0, bs_height_m) [m] and heading ``bs_heading_deg``.
+    camera : Camera
+        Derived: intrinsics from the image size and field of view, pose on the BS.
+    l2, l1 : Codebook
+        Derived: the narrow and wide codebooks (``l2.patterns`` shape (l2_num_beams, 180)).
+    """
+
+    name: str
+    bs_latitude_deg: float
+    bs_longitude_deg: float
+    bs_height_m: float
+    bs_heading_deg: float
+    image_width_px: int = IMAGE_WIDTH_PX
+    image_height_px: int = IMAGE_HEIGHT_PX
+    hfov_deg: float = CAMERA_HFOV_DEG
+    camera_tilt_deg: float = 0.0
+    camera_roll_deg: float = 0.0
+    camera_offset_bs_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    num_antennas: int = NUM_ANTENNAS
+    spacing_wavelengths: float = ELEMENT_SPACING_WAVELENGTHS
+    element_pattern: str = "tr38901"
+    carrier_frequency_hz: float = CARRIER_FREQUENCY_HZ
+    l2_num_beams: int = NUM_L2_BEAMS
+    l2_span_deg: tuple[float, float] = CODEBOOK_SPAN_DEG
+    l2_spacing: str = "angle"
+    l1_num_beams: int = NUM_L1_BEAMS
+    l1_subarray_elements: int = L1_SUBARRAY_ELEMENTS
+    patterns_path: Path | None = None
+    ue_antenna_height_m: float = UE_ANTENNA_HEIGHT_M
+    bs: BSPose = dataclasses.field(init=False, repr=False, compare=False)
+    camera: Camera = dataclasses.field(init=False, repr=False, compare=False)
+    l2: Codebook = dataclasses.field(init=False, repr=False, compare=False)
+    l1: Codebook = dataclasses.field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        for key in _KEYS:
+            value = getattr(self, key.field)
+            try:
+                norm = _normalise(value, key.kind)
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"Site.{key.field}: expected {_describe_kind(key.kind)}, got {value!r}"
+                ) from None
+            if not key.ok(norm):
+                raise ValueError(f"Site.{key.field}: expected {key.expected}, got {value!r}")
+            object.__setattr__(self, key.field, norm)
+        if self.l1_subarray_elements > self.num_antennas:
+            raise ValueError(
+                f"Site.l1_subarray_elements: expected at most num_antennas={self.num_antennas}, "
+                f"got {self.l1_subarray_elements}"
+            )
+        if self.patterns_path is not None:
+            object.__setattr__(self, "patterns_path", Path(os.path.abspath(self.patterns_path)))
+        bs = BSPose(position_m=(0.0, 0.0, self.bs_height_m), heading_deg=self.bs_heading_deg)
+        intrinsics = CameraIntrinsics.from_fov(
+            self.image_width_px, self.image_height_px, self.hfov_deg
+        )
+        camera = Camera.on_bs(
+            bs, intrinsics, self.camera_tilt_deg, self.camera_roll_deg, self.camera_offset_bs_m
+        )
+        object.__setattr__(self, "bs", bs)
+        object.__setattr__(self, "camera", camera)
+        object.__setattr__(self, "l2", self._build_l2())
+        object.__setattr__(
+            self,
+            "l1",
+            l1_codebook(
+                self.l1_num_beams,
+                self.l2_span_deg,
+                self.num_antennas,
+                self.l1_subarray_elements,
+                self.spacing_wavelengths,
+                self.element_pattern,
+            ),
+        )
+
+    def _build_l2(self) -> Codebook:
+        if self.patterns_path is None:
+            return l2_codebook(
+                self.l2_num_beams,
+                self.l2_span_deg,
+                self.num_antennas,
+                self.spacing_wavelengths,
+                self.l2_spacing,
+                self.element_pattern,
+            )
+        codebook = load_patterns(self.patterns_path, name="L2")
+        if codebook.num_beams != self.l2_num_beams:
+            raise ValueError(
+                f"{self.patterns_path}: expected {self.l2_num_beams} beam patterns "
+                f"(codebook.l2.num_beams), got {codebook.num_beams}"
+            )
+        return codebook
+
+    @property
+    def bs_latlon_deg(self) -> tuple[float, float]:
+        """(latitude, longitude) of the BS [deg]."""
+        return (self.bs_latitude_deg, self.bs_longitude_deg)
+
+    def to_dict(self, base_dir: str | os.PathLike[str] | None = None) -> dict[str, Any]:
+        """The site as the JSON-ready dict of the site file, every key written out.
+
+        Parameters
+        ----------
+        base_dir : path-like, optional
+            Folder of the site file: ``patterns_file`` is written relative to it. Without it, the
+            absolute path is written.
+        """
+        out: dict[str, Any] = {"format": SITE_FORMAT}
+        for key in _KEYS:
+            value = getattr(self, key.field)
+            if isinstance(value, tuple):
+                value = list(value)
+            *sections, leaf = key.path.split(".")
+            node = out
+            for s in sections:
+                node = node.setdefault(s, {})
+            node[leaf] = value
+        if self.patterns_path is not None:
+            path = str(self.patterns_path)
+            if base_dir is not None:
+                path = os.path.relpath(self.patterns_path, os.path.abspath(base_dir))
+            out["codebook"]["patterns_file"] = Path(path).as_posix()
+        return out
+
+
+# --- Parsing ------------------------------------------------------------------------------------
+
+
+def _get(d: Mapping[str, Any], path: str) -> Any:
+    node: Any = d
+    for part in path.split("."):
+        if not isinstance(node, Mapping) or part not in node:
+            return _MISSING
+        node = node[part]
+    return node
+
+
+def _check_structure(d: Any, source: str) -> None:
+    """Sections are dicts and hold only known keys."""
+    if not isinstance(d, Mapping):
+        raise ValueError(
+            f"{source}: expected a JSON object at the top level, got {type(d).__name__}"
+        )
+    known: dict[str, set[str]] = {"": set(_TOP_KEYS)}
+    for key in (*_KEYS, _Key(_PATTERNS_KEY, "", "str", bool, "")):
+        *sections, leaf = key.path.split(".")
+        known.setdefault(".".join(sections), set()).add(leaf)
+    for sec in _SECTIONS:
+        parent, _, leaf = sec.rpartition(".")
+        known.setdefault(parent, set()).add(leaf)
+    for sec_path in ("", *_SECTIONS):
+        node = d if sec_path == "" else _get(d, sec_path)
+        if node is _MISSING:
+            continue
+        if not isinstance(node, Mapping):
+            raise ValueError(
+                f"{source}: key '{sec_path}': expected an object (JSON dict), "
+                f"got {type(node).__name__} {node!r}"
+            )
+        for k in node:
+            if k not in known[sec_path]:
+                full = f"{sec_path}.{k}" if sec_path else str(k)
+                expected = ", ".join(
+                    f"'{sec_path}.{e}'" if sec_path else f"'{e}'" for e in sorted(known[sec_path])
+                )
+                raise ValueError(f"{source}: unknown key '{full}'; expected one of {expected}")
+
+
+def site_from_dict(
+    d: Mapping[str, Any], source: str = "site", base_dir: str | os.PathLike[str] | None = None
+) -> Site:
+    """Build a :class:`Site` from the site file's dict (see the module docstring).
+
+    Parameters
+    ----------
+    d : mapping
+        The parsed JSON.
+    source : str
+        Name used in error messages (typically the file name).
+    base_dir : path-like, optional
+        Folder that a relative ``codebook.patterns_file`` is relative to (the site file's folder);
+        the current folder when omitted.
+
+    Raises
+    ------
+    ValueError
+        For a wrong format, an unknown or missing key, a wrong type or an invalid value, naming the
+        key's dotted path, what was expected and what was received.
+    FileNotFoundError
+        When ``codebook.patterns_file`` does not exist.
+    """
+    _check_structure(d, source)
+    fmt = d.get("format", SITE_FORMAT)
+    if fmt != SITE_FORMAT:
+        raise ValueError(f"{source}: key 'format': expected {SITE_FORMAT!r}, got {fmt!r}")
+    fields: dict[str, Any] = {}
+    for key in _KEYS:
+        raw = _get(d, key.path)
+        if raw is _MISSING:
+            if key.default is _MISSING:
+                raise ValueError(f"{source}: missing required key '{key.path}'")
+            continue
+        try:
+            value = _normalise(raw, key.kind)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"{source}: key '{key.path}': expected {_describe_kind(key.kind)}, "
+                f"got {type(raw).__name__} {raw!r}"
+            ) from None
+        if not key.ok(value):
+            raise ValueError(f"{source}: key '{key.path}': expected {key.expected}, got {raw!r}")
+        fields[key.field] = value
+    n_ant = fields.get("num_antennas", NUM_ANTENNAS)
+    m_sub = fields.get("l1_subarray_elements", L1_SUBARRAY_ELEMENTS)
+    if m_sub > n_ant:
+        raise ValueError(
+            f"{source}: key 'codebook.l1.subarray_elements': expected at most "
+            f"array.num_antennas={n_ant}, got {m_sub}"
+        )
+    patterns = _get(d, _PATTERNS_KEY)
+    if patterns is not _MISSING and patterns is not None:
+        if not isinstance(patterns, str) or patterns == "":
+            raise ValueError(
+                f"{source}: key '{_PATTERNS_KEY}': expected a non-empty path string or null, "
+                f"got {patterns!r}"
+            )
+        p = Path(patterns)
+        if not p.is_absolute():
+            p = Path(base_dir if base_dir is not None else ".") / p
+        if not p.is_file():
+            raise FileNotFoundError(
+                f"{source}: key '{_PATTERNS_KEY}': beam pattern file {str(p)!r} does not exist"
+            )
+        fields["patterns_path"] = p
+    try:
+        return Site(**fields)
+    except ValueError as err:
+        raise ValueError(f"{source}: {err}") from None
+
+
+def load_site(path: str | os.PathLike[str]) -> Site:
+    """Read a site file (JSON, schema in the module docstring).
+
+    Raises
+    ------
+    FileNotFoundError
+        When the file (or its ``patterns_file``) does not exist.
+    ValueError
+        When it is not valid JSON or does not follow the schema; the message names the file and key.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"site file {str(p)!r} does not exist")
+    try:
+        d = json.loads(p.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{p}: not valid JSON: {err}") from None
+    return site_from_dict(d, source=str(p), base_dir=p.parent)
+
+
+def save_site(site: Site, path: str | os.PathLike[str]) -> Path:
+    """Write a site file atomically; :func:`load_site` gives back an equal :class:`Site`.
+
+    A measured-patterns file is referenced relative to the site file's folder (it is not copied).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    if not isinstance(site, Site):
+        raise ValueError(f"save_site(site): expected a Site, got {type(site).__name__}")
+    p = Path(path)
+    text = json.dumps(site.to_dict(base_dir=p.parent), indent=2, allow_nan=False) + "\n"
+    with atomic_write(p) as f:
+        f.write(text)
+    return p

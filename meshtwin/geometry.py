@@ -1,0 +1,165 @@
+"""Triangle-mesh objects shared by the synthetic worlds and the twin, and primitive builders.
+
+A :class:`MeshObject` is plain NumPy: vertices (num_vertices, 3) float64 in metres (world ENU),
+faces (num_faces, 3) int64 indices, counter-clockwise seen from outside (outward normals). Sionna,
+Mitsuba and open3d objects are built from it inside their adapters only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import trimesh
+from numpy.typing import ArrayLike, NDArray
+
+from meshtwin.classes import CLASS_IDS
+from meshtwin.materials import MATERIALS
+
+__all__ = ["MeshObject", "box", "check_mesh", "cylinder", "icosphere", "quad", "transform"]
+
+
+def check_mesh(vertices: NDArray, faces: NDArray, name: str) -> None:
+    """Raise ValueError unless a mesh is finite, non-empty, indexed correctly and non-degenerate.
+
+    Parameters
+    ----------
+    vertices : ndarray, shape (num_vertices, 3) [m]
+    faces : ndarray, shape (num_faces, 3) int
+    name : str
+        Used in the message.
+    """
+    if vertices.ndim != 2 or vertices.shape[1] != 3 or vertices.shape[0] < 3:
+        raise ValueError(f"mesh {name!r}: vertices must have shape (>= 3, 3), got {vertices.shape}")
+    if faces.ndim != 2 or faces.shape[1] != 3 or faces.shape[0] < 1:
+        raise ValueError(f"mesh {name!r}: faces must have shape (>= 1, 3), got {faces.shape}")
+    if not np.all(np.isfinite(vertices)):
+        raise ValueError(f"mesh {name!r}: vertices must be finite")
+    if faces.min() < 0 or faces.max() >= vertices.shape[0]:
+        raise ValueError(f"mesh {name!r}: face indices must lie in [0, {vertices.shape[0] - 1}]")
+    tri = vertices[faces]
+    area2 = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    if np.any(area2 <= 1e-12):
+        raise ValueError(
+            f"mesh {name!r}: {int(np.sum(area2 <= 1e-12))} degenerate (zero-area) faces"
+        )
+
+
+@dataclasses.dataclass(frozen=True)
+class MeshObject:
+    """One object of a scene: a named triangle mesh with a class and a radio material.
+
+    Attributes
+    ----------
+    name : str
+        Unique within a scene (used as the Sionna object name).
+    vertices_m : ndarray, shape (num_vertices, 3), float64
+        Vertex positions in the world frame [m].
+    faces : ndarray, shape (num_faces, 3), int64
+        Triangle vertex indices.
+    class_name : str
+        One of :data:`meshtwin.classes.CLASSES`.
+    material : str
+        Key of :data:`meshtwin.materials.MATERIALS`.
+    instance_id : int
+        Positive id, unique within a scene (0 is "no object" in instance images).
+    is_ue : bool
+        True for the UE's vehicle.
+    """
+
+    name: str
+    vertices_m: NDArray
+    faces: NDArray
+    class_name: str
+    material: str
+    instance_id: int
+    is_ue: bool = False
+
+    def __post_init__(self) -> None:
+        v = np.ascontiguousarray(self.vertices_m, dtype=np.float64)
+        f = np.ascontiguousarray(self.faces, dtype=np.int64)
+        check_mesh(v, f, self.name)
+        if self.class_name not in CLASS_IDS or self.class_name == "none":
+            raise ValueError(f"mesh {self.name!r}: unknown class {self.class_name!r}")
+        if self.material not in MATERIALS:
+            raise ValueError(
+                f"mesh {self.name!r}: unknown material {self.material!r}; "
+                f"expected one of {', '.join(MATERIALS)}"
+            )
+        if int(self.instance_id) < 1:
+            raise ValueError(f"mesh {self.name!r}: instance_id must be >= 1")
+        object.__setattr__(self, "vertices_m", v)
+        object.__setattr__(self, "faces", f)
+
+    @property
+    def bounds_m(self) -> NDArray:
+        """Axis-aligned bounds, shape (2, 3): [min, max] [m]."""
+        return np.stack([self.vertices_m.min(axis=0), self.vertices_m.max(axis=0)])
+
+    def to_trimesh(self) -> trimesh.Trimesh:
+        """The mesh as a :class:`trimesh.Trimesh` (not processed, so indices are kept)."""
+        return trimesh.Trimesh(self.vertices_m, self.faces, process=False)
+
+    def moved(self, translation_m: ArrayLike, yaw_deg: float = 0.0, name: str | None = None):
+        """A copy rotated by ``yaw_deg`` about its own vertical axis through its base centre,
+        then translated."""
+        v = transform(self.vertices_m, translation_m, yaw_deg, pivot=self.base_centre_m)
+        return dataclasses.replace(self, vertices_m=v, name=name or self.name)
+
+    @property
+    def base_centre_m(self) -> NDArray:
+        """Centre of the bottom face of the bounding box, shape (3,) [m]."""
+        lo, hi = self.bounds_m
+        return np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]])
+
+
+def transform(
+    vertices_m: NDArray, translation_m: ArrayLike, yaw_deg: float = 0.0, pivot: ArrayLike = 0.0
+) -> NDArray:
+    """Rotate points (n, 3) counter-clockwise by ``yaw_deg`` about a vertical axis through
+    ``pivot`` (3,), then translate by ``translation_m`` (3,). Returns (n, 3) [m]."""
+    c, s = np.cos(np.radians(yaw_deg)), np.sin(np.radians(yaw_deg))
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    p = np.asarray(pivot, dtype=np.float64)
+    return (vertices_m - p) @ rot.T + p + np.asarray(translation_m, dtype=np.float64)
+
+
+def box(extents_m: ArrayLike, base_centre_m: ArrayLike = (0, 0, 0), yaw_deg: float = 0.0):
+    """A closed box standing on ``base_centre_m`` (3,), sides ``extents_m`` (3,) [m] before the yaw.
+
+    Returns
+    -------
+    vertices : ndarray, shape (8, 3) [m]
+    faces : ndarray, shape (12, 3)
+        Shared vertices (so Sionna finds the wedges for diffraction), outward winding.
+    """
+    ext = np.asarray(extents_m, dtype=np.float64)
+    m = trimesh.creation.box(extents=ext)
+    v = np.asarray(m.vertices) + [0.0, 0.0, ext[2] / 2]
+    return transform(v, base_centre_m, yaw_deg), np.asarray(m.faces, dtype=np.int64)
+
+
+def cylinder(radius_m: float, height_m: float, base_centre_m: ArrayLike = (0, 0, 0), sections=12):
+    """A closed vertical cylinder standing on ``base_centre_m`` (3,) [m].
+
+    Returns vertices (n, 3) [m] and faces (m, 3), outward winding.
+    """
+    m = trimesh.creation.cylinder(radius=radius_m, height=height_m, sections=sections)
+    v = np.asarray(m.vertices) + [0.0, 0.0, height_m / 2] + np.asarray(base_centre_m, float)
+    return v, np.asarray(m.faces, dtype=np.int64)
+
+
+def icosphere(radius_m: float, centre_m: ArrayLike, subdivisions: int = 1, scale=(1.0, 1.0, 1.0)):
+    """A closed (ellipsoidal) icosphere; returns vertices (n, 3) [m] and faces (m, 3)."""
+    m = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius_m)
+    v = np.asarray(m.vertices) * np.asarray(scale, float) + np.asarray(centre_m, float)
+    return v, np.asarray(m.faces, dtype=np.int64)
+
+
+def quad(corners_m: ArrayLike):
+    """A planar quadrilateral from 4 corners (4, 3) [m] in counter-clockwise order seen from the
+    side its normal points to. Returns vertices (4, 3) and faces (2, 3)."""
+    v = np.asarray(corners_m, dtype=np.float64)
+    if v.shape != (4, 3):
+        raise ValueError(f"quad(corners_m): expected shape (4, 3), got {v.shape}")
+    return v, np.array([[0, 1, 2], [0, 2, 3]], dtype=np.int64)

@@ -1,0 +1,531 @@
+"""Synthetic samples: ground-truth ray tracing, measurement model, camera render, writing.
+
+:func:`simulate_sample` is a pure function of (scenario, sample index): it places the dynamic
+objects of that instant, ray traces UE -> BS on the true geometry and materials with Sionna RT
+(line of sight, specular reflection, diffuse scattering, diffraction), forms the per-element
+channel at the BS's 16-element array and the 64 beam powers, adds the receiver's thermal noise and
+hardware phase errors, and renders the camera frame. Each worker process keeps one ray-tracing
+scene per scenario and only moves the dynamic objects between samples, which gives the same
+result as building the scene afresh (checked in the tests) without re-compiling Dr.Jit kernels.
+
+:func:`generate_scenario` runs it over all samples in parallel worker processes and writes a
+DeepSense-layout folder with :class:`meshtwin.data.DeepSenseWriter`; it is resumable.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import dataclasses
+import io
+import json
+import multiprocessing
+import os
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+from PIL import Image
+
+from meshtwin import _rt
+from meshtwin.classes import CLASS_COLOURS, CLASS_IDS, CLASSES
+from meshtwin.data.site import Site
+from meshtwin.data.writer import DeepSenseWriter
+from meshtwin.geo import enu_to_latlon
+from meshtwin.synth.render import RenderOutput, SurfaceTable, render_sample
+from meshtwin.synth.scenario import Scenario
+from meshtwin.synth.traffic import dynamic_pool, pass_plans, placed_objects, placements
+from meshtwin.synth.world import StaticWorld, build_static_world, site_to_world
+
+__all__ = [
+    "SampleResult",
+    "generate_scenario",
+    "measure_beam_powers",
+    "site_for",
+    "simulate_sample",
+]
+
+#: Boltzmann constant times the reference temperature 290 K, in mW/Hz (-174 dBm/Hz).
+KT_MW_PER_HZ = 1.380649e-23 * 290.0 * 1e3
+
+
+@dataclasses.dataclass(frozen=True)
+class SampleResult:
+    """Everything one synthetic sample produces.
+
+    Attributes
+    ----------
+    index : int
+        Sample number in the scenario (0-based; the files use ``index + 1``).
+    seq_index : int
+        Pass number (1-based).
+    time_s : float
+        Time since the start of the pass [s].
+    render : RenderOutput
+        Camera frame and lossless ground-truth images.
+    powers_mw : ndarray, shape (num_beams,)
+        Measured beam powers [mW] (with noise and phase errors).
+    noiseless_powers_mw : ndarray, shape (num_beams,)
+        |w_k^H sqrt(P_tx) g h|^2 [mW] without thermal noise.
+    ue_position_m : ndarray, shape (3,)
+        True UE antenna position, ENU [m].
+    ue_latlon_deg : ndarray, shape (2,)
+        Noisy (DGPS-like) UE GPS fix [deg].
+    paths : _rt.TracedPaths
+        True propagation paths (object indices refer to :attr:`scene_objects`).
+    objects : list of dict
+        Object list of the sample (class, instance id, material, pose, is_ue, visible pixels).
+    los_blocked : bool
+        True when no line-of-sight path reaches the BS.
+    timings_s : dict
+        Seconds spent in ``ray_tracing`` and ``render``.
+    """
+
+    index: int
+    seq_index: int
+    time_s: float
+    render: RenderOutput
+    powers_mw: NDArray
+    noiseless_powers_mw: NDArray
+    ue_position_m: NDArray
+    ue_latlon_deg: NDArray
+    paths: _rt.TracedPaths
+    objects: list
+    los_blocked: bool
+    timings_s: dict
+
+
+def site_for(scenario: Scenario) -> Site:
+    """The site calibration of a scenario (what the DeepSense folder's ``site.json`` holds)."""
+    bs = scenario.bs
+    return Site(
+        name=scenario.name,
+        bs_latitude_deg=bs.latitude_deg,
+        bs_longitude_deg=bs.longitude_deg,
+        bs_height_m=bs.height_m,
+        bs_heading_deg=bs.heading_deg,
+        image_width_px=scenario.image.width_px,
+        image_height_px=scenario.image.height_px,
+        hfov_deg=bs.camera_hfov_deg,
+        camera_tilt_deg=bs.camera_tilt_deg,
+        camera_roll_deg=bs.camera_roll_deg,
+        camera_offset_bs_m=bs.camera_offset_m,
+        ue_antenna_height_m=scenario.ue.antenna_height_m,
+    )
+
+
+def measure_beam_powers(
+    channel: NDArray,
+    weights: NDArray,
+    tx_power_dbm: float,
+    noise_power_mw: float,
+    phase_errors_rad: NDArray,
+    snapshots: int,
+    rng: np.random.Generator,
+) -> tuple[NDArray, NDArray]:
+    """The receiver's beam sweep: y_k = mean_s |w_k^H (sqrt(P_tx) g h + n_s)|^2.
+
+    Parameters
+    ----------
+    channel : ndarray, shape (num_antennas,), complex
+        Per-element channel h (amplitude gain).
+    weights : ndarray, shape (num_beams, num_antennas), complex
+        Combining weights w_k (unit norm).
+    tx_power_dbm : float
+        UE transmit power [dBm].
+    noise_power_mw : float
+        Thermal noise power per element [mW] (kTBF).
+    phase_errors_rad : ndarray, shape (num_antennas,)
+        Static per-element phase errors g = exp(j phi) [rad].
+    snapshots : int
+        Noisy snapshots averaged per beam.
+    rng : numpy Generator
+
+    Returns
+    -------
+    measured_mw, noiseless_mw : ndarray, shape (num_beams,)
+    """
+    signal = np.sqrt(10 ** (tx_power_dbm / 10)) * np.exp(1j * phase_errors_rad) * channel
+    clean = weights.conj() @ signal  # (num_beams,)
+    shape = (weights.shape[0], int(snapshots), weights.shape[1])
+    noise = rng.normal(size=shape) + 1j * rng.normal(size=shape)
+    noise *= np.sqrt(noise_power_mw / 2)
+    noisy = clean[:, None] + np.einsum("kn,ksn->ks", weights.conj(), noise)
+    return np.mean(np.abs(noisy) ** 2, axis=1), np.abs(clean) ** 2
+
+
+@dataclasses.dataclass
+class _Context:
+    """Per-process state of one scenario: the world, the pool, the passes and the RT scene."""
+
+    scenario: Scenario
+    site: Site
+    world: StaticWorld
+    pool: tuple
+    plans: tuple
+    rts: _rt.RTScene
+    surfaces: SurfaceTable
+    first_pool_instance: int
+    phase_errors_rad: NDArray
+    bbox_offsets_m: dict
+
+
+_CONTEXTS: dict[str, _Context] = {}
+
+
+def _context_key(scenario: Scenario) -> str:
+    return json.dumps(dataclasses.asdict(scenario), sort_keys=True, default=str)
+
+
+def _surface_table(objects, rng_seed: int) -> SurfaceTable:
+    rng = np.random.default_rng(rng_seed)
+    albedo = []
+    for o in objects:
+        base = np.array(CLASS_COLOURS[o.class_name])
+        if o.class_name in ("car", "van", "bus", "truck"):
+            base = np.clip(base * rng.uniform(0.4, 1.3, 3), 0.03, 0.95)
+            if rng.random() < 0.35:  # white, grey and black cars
+                base = np.full(3, rng.choice([0.08, 0.45, 0.85]))
+        elif o.material == "glass":
+            base = np.array([0.25, 0.33, 0.40])
+        elif o.material == "brick":
+            base = np.array([0.55, 0.27, 0.18])
+        elif o.material == "wood" and o.class_name == "tree":
+            base = np.array([0.30, 0.20, 0.12])
+        elif o.material == "marble":
+            base = np.array([0.80, 0.78, 0.74])
+        albedo.append(np.clip(base * rng.uniform(0.9, 1.1), 0, 1))
+    return SurfaceTable(
+        class_id=np.array([CLASS_IDS[o.class_name] for o in objects], dtype=np.uint8),
+        instance_id=np.array([o.instance_id for o in objects], dtype=np.int32),
+        albedo=np.array(albedo),
+        glass=np.array([o.material == "glass" for o in objects]),
+        facade=np.array([o.class_name == "building" and o.material != "glass" for o in objects]),
+    )
+
+
+def _context(scenario: Scenario) -> _Context:
+    key = _context_key(scenario)
+    if key in _CONTEXTS:
+        return _CONTEXTS[key]
+    site = site_for(scenario)
+    world = build_static_world(scenario)
+    pool = dynamic_pool(scenario)
+    plans = pass_plans(scenario, world, pool)
+    first = max(o.instance_id for o in world.objects) + 1
+    parked = placed_objects(
+        pool,
+        tuple(_parked(p.name) for p in pool),
+        world.heading_deg,
+        first,
+    )
+    objects = list(world.objects) + parked
+    rts = _rt.build_rt_scene(objects, site.carrier_frequency_hz, site.num_antennas,
+                             site.spacing_wavelengths)  # fmt: skip
+    offsets = {}
+    for p in pool:
+        v = site_to_world(p.vertices_site_m, world.heading_deg)
+        offsets[p.name] = (v.min(axis=0) + v.max(axis=0)) / 2
+    rng = np.random.default_rng(np.random.SeedSequence([scenario.seed, 3]))
+    phase = rng.normal(0.0, np.radians(scenario.radio.phase_error_deg), site.num_antennas)
+    ctx = _Context(scenario, site, world, pool, plans, rts, _surface_table(objects, scenario.seed),
+                   first, phase, offsets)  # fmt: skip
+    _CONTEXTS[key] = ctx
+    return ctx
+
+
+def _parked(name: str):
+    from meshtwin.synth.traffic import PARK_POSITION_M, Placement
+
+    return Placement(name, PARK_POSITION_M, True)
+
+
+def _object_list(ctx: _Context, active, render: RenderOutput) -> list[dict]:
+    statics = list(ctx.world.objects)
+    everything = statics + active
+    counts = np.bincount(render.instance_id.ravel(), minlength=1)
+    by_instance: dict[int, dict] = {}
+    for o in everything:
+        entry = by_instance.setdefault(
+            o.instance_id,
+            {
+                "instance_id": int(o.instance_id),
+                "class": o.class_name,
+                "class_id": int(CLASS_IDS[o.class_name]),
+                "parts": [],
+                "is_ue": bool(o.is_ue),
+                "dynamic": o not in statics,
+                "pixels": int(counts[o.instance_id]) if o.instance_id < counts.size else 0,
+            },
+        )
+        lo, hi = o.bounds_m
+        entry["parts"].append(
+            {"name": o.name, "material": o.material, "bounds_m": [lo.tolist(), hi.tolist()]}
+        )
+    for entry in by_instance.values():
+        lo = np.min([p["bounds_m"][0] for p in entry["parts"]], axis=0)
+        hi = np.max([p["bounds_m"][1] for p in entry["parts"]], axis=0)
+        entry["base_centre_m"] = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]]
+        entry["yaw_deg"] = float(90.0 - ctx.world.heading_deg) if entry["dynamic"] else 0.0
+    return sorted(by_instance.values(), key=lambda e: e["instance_id"])
+
+
+def simulate_sample(scenario: Scenario, index: int) -> SampleResult:
+    """Simulate sample ``index`` (0-based) of a scenario; a pure function of its arguments."""
+    if not 0 <= int(index) < scenario.num_samples:
+        raise ValueError(f"sample index must lie in [0, {scenario.num_samples - 1}], got {index}")
+    ctx = _context(scenario)
+    place, t = placements(scenario, ctx.world, ctx.pool, ctx.plans, int(index))
+    plan = next(p for p in ctx.plans if p.start <= index < p.start + p.count)
+    _rt.move_objects(
+        ctx.rts,
+        {pl.name: pl.base_centre_m + ctx.bbox_offsets_m[pl.name] for pl in place},
+    )
+    active = placed_objects(ctx.pool, place, ctx.world.heading_deg, ctx.first_pool_instance)
+    ue_ground = next(pl.base_centre_m for pl in place if pl.name == "ue")
+    ue_pos = ue_ground + [0.0, 0.0, scenario.ue.antenna_height_m]
+    site = ctx.site
+    radio = scenario.radio
+    config = _rt.TraceConfig(
+        max_depth=radio.max_depth,
+        samples_per_src=radio.samples_per_src,
+        diffuse=radio.diffuse,
+        diffraction=radio.diffraction,
+        refraction=radio.refraction,
+        seed=int(np.random.SeedSequence([scenario.seed, 4, index]).generate_state(1)[0] % 2**31),
+    )
+    t0 = time.perf_counter()
+    paths = _rt.trace(ctx.rts, ue_pos, site.bs.position_m, site.bs.heading_deg, config)
+    t1 = time.perf_counter()
+    render = render_sample(
+        ctx.rts,
+        ctx.surfaces,
+        site.camera,
+        scenario.image.lighting,
+        ctx.world.lamps_m,
+        seed=int(np.random.SeedSequence([scenario.seed, 5, index]).generate_state(1)[0]),
+        sun_azimuth_deg=(scenario.bs.heading_deg + 140.0 + 37.0 * (scenario.seed % 5)) % 360.0,
+    )
+    t2 = time.perf_counter()
+    rng = np.random.default_rng(np.random.SeedSequence([scenario.seed, 6, index]))
+    noise_mw = KT_MW_PER_HZ * radio.bandwidth_hz * 10 ** (radio.noise_figure_db / 10)
+    powers, clean = measure_beam_powers(
+        paths.channel, site.l2.weights, radio.tx_power_dbm, noise_mw, ctx.phase_errors_rad,
+        radio.snapshots, rng,
+    )  # fmt: skip
+    gps = ue_pos[:2] + rng.normal(0.0, scenario.ue.gps_noise_m, 2)
+    lat, lon, _ = enu_to_latlon(gps, scenario.bs.latitude_deg, scenario.bs.longitude_deg)
+    return SampleResult(
+        index=int(index),
+        seq_index=plan.seq_index,
+        time_s=float(t),
+        render=render,
+        powers_mw=powers,
+        noiseless_powers_mw=clean,
+        ue_position_m=ue_pos,
+        ue_latlon_deg=np.array([float(lat), float(lon)]),
+        paths=paths,
+        objects=_object_list(ctx, active, render),
+        los_blocked=not bool(np.any(paths.is_los)),
+        timings_s={"ray_tracing": t1 - t0, "render": t2 - t1},
+    )
+
+
+def _interaction_string(flags: NDArray) -> str:
+    letters = {_rt.SPECULAR: "R", _rt.DIFFUSE: "S", _rt.REFRACTION: "T", _rt.DIFFRACTION: "D"}
+    s = "".join(letters.get(int(f), "?") for f in flags if f != _rt.INTERACTION_NONE)
+    return s or "LoS"
+
+
+def sidecars(result: SampleResult, scenario: Scenario) -> dict:
+    """Ground-truth files of a sample: images (npz), object list and paths."""
+    p = result.paths
+    inst = _context(scenario).surfaces.instance_id
+    obj_inst = np.where(p.objects >= 0, inst[np.clip(p.objects, 0, None)], 0).astype(np.int32)
+    order = np.argsort(-p.power)
+    strongest = [
+        {
+            "azimuth_deg": float(p.azimuth_deg[i]),
+            "elevation_deg": float(p.elevation_deg[i]),
+            "power_db": float(10 * np.log10(max(p.power[i], 1e-30))),
+            "delay_ns": float(p.delay_s[i] * 1e9),
+            "type": _interaction_string(p.interactions[i]),
+            "instances": [int(v) for v in obj_inst[i] if v > 0],
+        }
+        for i in order[:20]
+    ]
+    return {
+        "images.npz": {
+            "range_m": result.render.range_m,
+            "instance_id": result.render.instance_id,
+            "class_id": result.render.class_id,
+        },
+        "paths.npz": {
+            "azimuth_deg": p.azimuth_deg.astype(np.float32),
+            "elevation_deg": p.elevation_deg.astype(np.float32),
+            "power": p.power.astype(np.float64),
+            "delay_s": p.delay_s.astype(np.float64),
+            "interactions": p.interactions.astype(np.uint8),
+            "instance_id": obj_inst,
+            "channel": p.channel.astype(np.complex128),
+        },
+        "sample.json": {
+            "index": result.index + 1,
+            "seq_index": result.seq_index,
+            "time_s": result.time_s,
+            "ue_position_m": result.ue_position_m.tolist(),
+            "los_blocked": result.los_blocked,
+            "noiseless_powers_mw": result.noiseless_powers_mw.tolist(),
+            "num_paths": int(p.num_paths),
+            "strongest_paths": strongest,
+            "classes": list(CLASSES),
+            "objects": result.objects,
+        },
+    }
+
+
+def _time_stamp(scenario: Scenario, seq_index: int, time_s: float) -> str:
+    start_h = 21 if scenario.image.lighting == "night" else 12
+    total_us = int(round((start_h * 3600 + 90 * seq_index + time_s) * 1e6))
+    s, us = divmod(total_us, 1_000_000)
+    return f"{s // 3600 % 24:02d}:{s // 60 % 60:02d}:{s % 60:02d}-{us:06d}"
+
+
+def _jpeg(rgb: NDArray, quality: int) -> bytes:
+    buf = io.BytesIO()
+    Image.fromarray(rgb).save(buf, format="JPEG", quality=int(quality))
+    return buf.getvalue()
+
+
+def write_one(scenario: Scenario, index: int, writer: DeepSenseWriter) -> dict:
+    """Simulate sample ``index`` and write it; returns its timings and blockage flag."""
+    result = simulate_sample(scenario, index)
+    t0 = time.perf_counter()
+    writer.write_sample(
+        index=result.index + 1,
+        seq_index=result.seq_index,
+        time_stamp=_time_stamp(scenario, result.seq_index, result.time_s),
+        image=_jpeg(result.render.rgb, scenario.image.jpeg_quality),
+        powers=result.powers_mw,
+        ue_latlon_deg=result.ue_latlon_deg,
+        sidecars=sidecars(result, scenario),
+    )
+    timings = dict(result.timings_s, io=time.perf_counter() - t0)
+    return {"index": index, "los_blocked": result.los_blocked, "timings_s": timings}
+
+
+# --- parallel driver ----------------------------------------------------------------------------
+
+_WORKER: dict = {}
+
+
+def _init_worker(scenario: Scenario, root: str) -> None:
+    _WORKER["scenario"] = scenario
+    _WORKER["writer"] = DeepSenseWriter(root, scenario.name, site_for(scenario),
+                                        jpeg_quality=min(scenario.image.jpeg_quality, 95))  # fmt: skip
+
+
+def _work(indices: Sequence[int]) -> list[dict]:
+    return [write_one(_WORKER["scenario"], i, _WORKER["writer"]) for i in indices]
+
+
+def generate_scenario(
+    scenario: Scenario,
+    root: str | Path,
+    workers: int | None = None,
+    progress: Callable[[int], None] | None = None,
+    chunk: int = 4,
+) -> dict:
+    """Generate (or resume) a scenario folder in the DeepSense layout.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    root : path-like
+        Output folder (the scenario folder itself).
+    workers : int, optional
+        Worker processes; default ``min(2, os.cpu_count())``. 1 runs in this process.
+    progress : callable, optional
+        Called with the number of samples finished since the last call.
+    chunk : int
+        Samples per task (consecutive samples share a pass, so a worker keeps its scene warm).
+
+    Returns
+    -------
+    dict
+        ``{"written": n, "skipped": n, "los_blocked_share": x, "timings_s": {...}, ...}``
+        over the samples written in this call; also saved as ``root/summary.json``.
+    """
+    root = Path(root)
+    writer = DeepSenseWriter(root, scenario.name, site_for(scenario),
+                             jpeg_quality=min(scenario.image.jpeg_quality, 95))  # fmt: skip
+    todo = [i for i in range(scenario.num_samples) if not writer.is_done(i + 1)]
+    skipped = scenario.num_samples - len(todo)
+    if progress and skipped:
+        progress(skipped)
+    n_workers = workers or min(2, os.cpu_count() or 1)
+    results: list[dict] = []
+    t0 = time.perf_counter()
+    try:
+        if n_workers <= 1 or len(todo) <= chunk:
+            for i in todo:
+                results.append(write_one(scenario, i, writer))
+                if progress:
+                    progress(1)
+        else:
+            batches = [todo[k : k + chunk] for k in range(0, len(todo), chunk)]
+            ctx = multiprocessing.get_context("spawn")
+            with cf.ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_init_worker,
+                                        initargs=(scenario, str(root))) as pool:  # fmt: skip
+                futures = [pool.submit(_work, b) for b in batches]
+                try:
+                    for fut in cf.as_completed(futures):
+                        batch = fut.result()
+                        results.extend(batch)
+                        if progress:
+                            progress(len(batch))
+                except BaseException:
+                    for f in futures:
+                        f.cancel()
+                    raise
+    finally:
+        writer.finalize()
+    wall = time.perf_counter() - t0
+    summary = _summary(scenario, root, writer, results, skipped, wall)
+    from meshtwin._io import atomic_write
+
+    with atomic_write(root / "summary.json") as f:
+        json.dump(summary, f, indent=2)
+    return summary
+
+
+def _summary(scenario, root, writer, results, skipped, wall) -> dict:
+    """Blockage share over all finished samples; timings over this call's samples."""
+    blocked = []
+    for i in writer.done_indices():
+        meta = root / "ground_truth" / f"sample_{i}" / "sample.json"
+        if meta.is_file():
+            blocked.append(json.loads(meta.read_text())["los_blocked"])
+    timing = {}
+    for key in ("ray_tracing", "render", "io"):
+        vals = [r["timings_s"][key] for r in results]
+        timing[key] = float(np.mean(vals)) if vals else 0.0
+    return {
+        "scenario": scenario.name,
+        "seen": scenario.seen,
+        "num_samples": len(writer.done_indices()),
+        "written": len(results),
+        "skipped": skipped,
+        "los_blocked_share": float(np.mean(blocked)) if blocked else 0.0,
+        "num_passes": len({p.seq_index for p in pass_plans_cached(scenario)}),
+        "wall_s": wall,
+        "samples_per_minute": 60.0 * len(results) / wall if results and wall > 0 else 0.0,
+        "mean_timings_s_per_sample": timing,
+    }
+
+
+def pass_plans_cached(scenario: Scenario):
+    """The passes of a scenario (without building a ray-tracing scene)."""
+    world = build_static_world(scenario)
+    return pass_plans(scenario, world, dynamic_pool(scenario))
