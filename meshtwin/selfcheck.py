@@ -96,9 +96,16 @@ def _trace_check() -> list[CheckResult]:
     scene.add(rt.Transmitter("tx", position=[0.0, 0.0, 2.0]))
     scene.add(rt.Receiver("rx", position=[10.0, 0.0, 2.0]))
     paths = rt.PathSolver()(
-        scene, max_depth=1, los=True, specular_reflection=True, diffuse_reflection=False,
-        refraction=False, synthetic_array=True, samples_per_src=10_000, seed=1,
-    )  # fmt: skip
+        scene,
+        max_depth=1,
+        los=True,
+        specular_reflection=True,
+        diffuse_reflection=False,
+        refraction=False,
+        synthetic_array=True,
+        samples_per_src=10_000,
+        seed=1,
+    )
     tau_s = paths.tau.numpy().ravel()
     phi_deg = np.degrees(paths.phi_t.numpy().ravel())
     a = paths.a[0].numpy().ravel() + 1j * paths.a[1].numpy().ravel()

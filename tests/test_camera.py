@@ -134,9 +134,13 @@ def test_roll_rotates_clockwise_seen_from_behind():
 
 @settings(max_examples=60, deadline=None)
 @given(
-    heading=st.floats(-360, 360), tilt=st.floats(-60, 60), roll=st.floats(-30, 30),
-    x=st.floats(-50, 50), y=st.floats(-50, 50), z=st.floats(0, 20),
-)  # fmt: skip
+    heading=st.floats(-360, 360),
+    tilt=st.floats(-60, 60),
+    roll=st.floats(-30, 30),
+    x=st.floats(-50, 50),
+    y=st.floats(-50, 50),
+    z=st.floats(0, 20),
+)
 def test_world_camera_round_trips(heading, tilt, roll, x, y, z):
     cam = Camera(K, CameraPose(np.array([x, y, z]), heading, tilt, roll))
     pts = np.random.default_rng(0).normal(size=(20, 3)) * 30

@@ -28,9 +28,12 @@ def test_no_command_prints_help(capsys):
 
 def test_python_dash_m_and_console_script():
     out = subprocess.run(
-        [sys.executable, "-m", "meshtwin", "--version"], capture_output=True, text=True,
-        check=True, timeout=60,
-    ).stdout  # fmt: skip
+        [sys.executable, "-m", "meshtwin", "--version"],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=60,
+    ).stdout
     assert out.strip() == f"meshtwin {meshtwin.__version__}"
 
 

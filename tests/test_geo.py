@@ -50,9 +50,12 @@ def test_curvature_drop_at_2km():
 
 @settings(max_examples=200, deadline=None)
 @given(
-    de=st.floats(-2000, 2000), dn=st.floats(-2000, 2000), up=st.floats(-50, 50),
-    lat0=st.floats(-80, 80), lon0=st.floats(-179, 179),
-)  # fmt: skip
+    de=st.floats(-2000, 2000),
+    dn=st.floats(-2000, 2000),
+    up=st.floats(-50, 50),
+    lat0=st.floats(-80, 80),
+    lon0=st.floats(-179, 179),
+)
 def test_round_trip_better_than_1mm_within_2km(de, dn, up, lat0, lon0):
     lat, lon, h = enu_to_latlon([de, dn, up], lat0, lon0)
     back = latlon_to_enu(lat, lon, lat0, lon0, height_m=h)

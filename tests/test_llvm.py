@@ -116,9 +116,13 @@ def test_first_sionna_use_raises_before_drjit_is_loaded(tmp_path):
         "print('drjit loaded:', 'drjit' in sys.modules)\n"
     )
     out = subprocess.run(
-        [sys.executable, "-c", code], env=_clean_env(tmp_path), capture_output=True, text=True,
-        check=True, timeout=60,
-    ).stdout  # fmt: skip
+        [sys.executable, "-c", code],
+        env=_clean_env(tmp_path),
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=60,
+    ).stdout
     assert "ERR" in out and "LLVM 15" in out and "apt-get install libllvm19" in out
     assert "drjit loaded: False" in out
 
@@ -127,9 +131,13 @@ def test_import_sets_env_before_anything_else(tmp_path):
     _touch(tmp_path, "libLLVM-19.so.1")
     code = "import os, meshtwin; print(os.environ['DRJIT_LIBLLVM_PATH'])"
     out = subprocess.run(
-        [sys.executable, "-c", code], env=_clean_env(tmp_path), capture_output=True, text=True,
-        check=True, timeout=60,
-    ).stdout  # fmt: skip
+        [sys.executable, "-c", code],
+        env=_clean_env(tmp_path),
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=60,
+    ).stdout
     assert out.strip() == str(tmp_path / "libLLVM-19.so.1")
 
 
@@ -139,12 +147,18 @@ def test_script_mode_used_by_setup(tmp_path):
     script = REPO / "meshtwin" / "_llvm.py"
     env = {k: v for k, v in os.environ.items() if k != _llvm.ENV_VAR}
     bad = subprocess.run(
-        [sys.executable, str(script), str(tmp_path / "old")], env=env, capture_output=True,
-        text=True, timeout=60,
-    )  # fmt: skip
+        [sys.executable, str(script), str(tmp_path / "old")],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert bad.returncode == 1 and "libllvm19" in bad.stderr
     good = subprocess.run(
-        [sys.executable, str(script), str(tmp_path / "new")], env=env, capture_output=True,
-        text=True, timeout=60,
-    )  # fmt: skip
+        [sys.executable, str(script), str(tmp_path / "new")],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert good.returncode == 0 and good.stdout.strip() == str(tmp_path / "new" / "libLLVM-19.so")

@@ -63,9 +63,12 @@ def test_extra_columns_are_ignored():
 
 @settings(max_examples=100, deadline=None)
 @given(
-    seed=st.integers(0, 2**32 - 1), n=st.integers(1, 40), max_k=st.integers(1, 5),
-    delta=st.integers(1, 10), base=st.sampled_from([0, 1]),
-)  # fmt: skip
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(1, 40),
+    max_k=st.integers(1, 5),
+    delta=st.integers(1, 10),
+    base=st.sampled_from([0, 1]),
+)
 def test_matches_the_challenge_reference(seed, n, max_k, delta, base):
     rng = np.random.default_rng(seed)
     true = rng.integers(0, 64, n) + base

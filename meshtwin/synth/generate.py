@@ -42,8 +42,8 @@ __all__ = [
     "SampleResult",
     "generate_scenario",
     "measure_beam_powers",
-    "site_for",
     "simulate_sample",
+    "site_for",
 ]
 
 #: Boltzmann constant times the reference temperature 290 K, in mW/Hz (-174 dBm/Hz).
@@ -221,16 +221,27 @@ def _context(scenario: Scenario) -> _Context:
         first,
     )
     objects = list(world.objects) + parked
-    rts = _rt.build_rt_scene(objects, site.carrier_frequency_hz, site.num_antennas,
-                             site.spacing_wavelengths)  # fmt: skip
+    rts = _rt.build_rt_scene(
+        objects, site.carrier_frequency_hz, site.num_antennas, site.spacing_wavelengths
+    )
     offsets = {}
     for p in pool:
         v = site_to_world(p.vertices_site_m, world.heading_deg)
         offsets[p.name] = (v.min(axis=0) + v.max(axis=0)) / 2
     rng = np.random.default_rng(np.random.SeedSequence([scenario.seed, 3]))
     phase = rng.normal(0.0, np.radians(scenario.radio.phase_error_deg), site.num_antennas)
-    ctx = _Context(scenario, site, world, pool, plans, rts, _surface_table(objects, scenario.seed),
-                   first, phase, offsets)  # fmt: skip
+    ctx = _Context(
+        scenario,
+        site,
+        world,
+        pool,
+        plans,
+        rts,
+        _surface_table(objects, scenario.seed),
+        first,
+        phase,
+        offsets,
+    )
     _CONTEXTS[key] = ctx
     return ctx
 
@@ -311,9 +322,14 @@ def simulate_sample(scenario: Scenario, index: int) -> SampleResult:
     rng = np.random.default_rng(np.random.SeedSequence([scenario.seed, 6, index]))
     noise_mw = KT_MW_PER_HZ * radio.bandwidth_hz * 10 ** (radio.noise_figure_db / 10)
     powers, clean = measure_beam_powers(
-        paths.channel, site.l2.weights, radio.tx_power_dbm, noise_mw, ctx.phase_errors_rad,
-        radio.snapshots, rng,
-    )  # fmt: skip
+        paths.channel,
+        site.l2.weights,
+        radio.tx_power_dbm,
+        noise_mw,
+        ctx.phase_errors_rad,
+        radio.snapshots,
+        rng,
+    )
     gps = ue_pos[:2] + rng.normal(0.0, scenario.ue.gps_noise_m, 2)
     lat, lon, _ = enu_to_latlon(gps, scenario.bs.latitude_deg, scenario.bs.longitude_deg)
     return SampleResult(
@@ -387,7 +403,7 @@ def sidecars(result: SampleResult, scenario: Scenario) -> dict:
 
 def _time_stamp(scenario: Scenario, seq_index: int, time_s: float) -> str:
     start_h = 21 if scenario.image.lighting == "night" else 12
-    total_us = int(round((start_h * 3600 + 90 * seq_index + time_s) * 1e6))
+    total_us = round((start_h * 3600 + 90 * seq_index + time_s) * 1e6)
     s, us = divmod(total_us, 1_000_000)
     return f"{s // 3600 % 24:02d}:{s // 60 % 60:02d}:{s % 60:02d}-{us:06d}"
 
@@ -422,8 +438,9 @@ _WORKER: dict = {}
 
 def _init_worker(scenario: Scenario, root: str) -> None:
     _WORKER["scenario"] = scenario
-    _WORKER["writer"] = DeepSenseWriter(root, scenario.name, site_for(scenario),
-                                        jpeg_quality=min(scenario.image.jpeg_quality, 95))  # fmt: skip
+    _WORKER["writer"] = DeepSenseWriter(
+        root, scenario.name, site_for(scenario), jpeg_quality=min(scenario.image.jpeg_quality, 95)
+    )
 
 
 def _work(indices: Sequence[int]) -> list[dict]:
@@ -458,8 +475,9 @@ def generate_scenario(
         over the samples written in this call; also saved as ``root/summary.json``.
     """
     root = Path(root)
-    writer = DeepSenseWriter(root, scenario.name, site_for(scenario),
-                             jpeg_quality=min(scenario.image.jpeg_quality, 95))  # fmt: skip
+    writer = DeepSenseWriter(
+        root, scenario.name, site_for(scenario), jpeg_quality=min(scenario.image.jpeg_quality, 95)
+    )
     todo = [i for i in range(scenario.num_samples) if not writer.is_done(i + 1)]
     skipped = scenario.num_samples - len(todo)
     if progress and skipped:
@@ -476,8 +494,9 @@ def generate_scenario(
         else:
             batches = [todo[k : k + chunk] for k in range(0, len(todo), chunk)]
             ctx = multiprocessing.get_context("spawn")
-            with cf.ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_init_worker,
-                                        initargs=(scenario, str(root))) as pool:  # fmt: skip
+            with cf.ProcessPoolExecutor(
+                n_workers, mp_context=ctx, initializer=_init_worker, initargs=(scenario, str(root))
+            ) as pool:
                 futures = [pool.submit(_work, b) for b in batches]
                 try:
                     for fut in cf.as_completed(futures):

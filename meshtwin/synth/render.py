@@ -154,8 +154,11 @@ def render_sample(
         sun = np.array([np.sin(az) * np.cos(el), np.cos(az) * np.cos(el), np.sin(el)])
         cos = np.clip(n @ sun, 0.0, 1.0)
         lit_by_sun = cos > 0
-        shadow_dist, _, _ = _rt.ray_cast(rts, p[lit_by_sun] + n[lit_by_sun] * 0.02,
-                                         np.broadcast_to(sun, (int(lit_by_sun.sum()), 3)))  # fmt: skip
+        shadow_dist, _, _ = _rt.ray_cast(
+            rts,
+            p[lit_by_sun] + n[lit_by_sun] * 0.02,
+            np.broadcast_to(sun, (int(lit_by_sun.sum()), 3)),
+        )
         visible = np.zeros(o.size, dtype=bool)
         visible[lit_by_sun] = ~np.isfinite(shadow_dist)
         light = 0.35 + 0.9 * cos * visible
@@ -172,5 +175,6 @@ def render_sample(
     cls = np.zeros(h * w, dtype=np.uint8)
     inst[hit] = surfaces.instance_id[o]
     cls[hit] = surfaces.class_id[o]
-    return RenderOutput(rgb.reshape(h, w, 3), range_m.reshape(h, w), inst.reshape(h, w),
-                        cls.reshape(h, w))  # fmt: skip
+    return RenderOutput(
+        rgb.reshape(h, w, 3), range_m.reshape(h, w), inst.reshape(h, w), cls.reshape(h, w)
+    )

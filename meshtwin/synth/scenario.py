@@ -171,7 +171,12 @@ class XMLWorld:
 
 @dataclasses.dataclass(frozen=True)
 class TrafficSpec:
-    """Other road users per pass: how many, of which kinds, how fast."""
+    """Other road users per pass: how many, of which kinds, how fast.
+
+    ``escort_share`` is the probability that a vehicle drives alongside the UE (starting within
+    10 m of it at nearly its speed) instead of anywhere on the street, which is what makes long
+    blockages happen.
+    """
 
     vehicles_per_pass: tuple[int, int] = (1, 4)
     kind_weights: dict[str, float] = dataclasses.field(
@@ -179,8 +184,10 @@ class TrafficSpec:
     )
     speed_mps: Range = (4.0, 14.0)
     pedestrians_per_pass: tuple[int, int] = (0, 3)
+    escort_share: float = 0.3
 
     def check(self, path: str) -> None:
+        _in(self.escort_share, 0.0, 1.0, f"{path}.escort_share")
         lo, hi = self.vehicles_per_pass
         if not 0 <= lo <= hi <= 12:
             raise ScenarioError(f"{path}.vehicles_per_pass: expected 0 <= min <= max <= 12")
@@ -334,7 +341,9 @@ def _convert(value: Any, tp: Any, key: str) -> Any:
             return tuple(_convert(v, args[0], f"{key}[{i}]") for i, v in enumerate(value))
         if len(value) != len(args):
             raise ScenarioError(f"{key}: expected a list of {len(args)} values, got {value!r}")
-        return tuple(_convert(v, a, f"{key}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
+        return tuple(
+            _convert(v, a, f"{key}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True))
+        )
     if origin is dict:
         if not isinstance(value, dict):
             raise ScenarioError(f"{key}: expected an object, got {value!r}")

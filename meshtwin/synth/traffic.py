@@ -76,7 +76,7 @@ class PoolObject:
 def dynamic_pool(scenario: Scenario) -> tuple[PoolObject, ...]:
     """The movable objects of a scenario: ``ue``, ``<kind>_<k>`` vehicles, ``person_<k>``."""
     pool = [PoolObject("ue", "car", *_vehicle_mesh("car"), "metal")]
-    lo, hi = scenario.traffic.vehicles_per_pass
+    hi = scenario.traffic.vehicles_per_pass[1]
     for kind, weight in sorted(scenario.traffic.kind_weights.items()):
         if weight > 0:
             pool += [
@@ -148,13 +148,17 @@ def _plan_one(scenario: Scenario, world: StaticWorld, pool, seq: int, start: int
             continue
         j = other_lanes[v % len(other_lanes)]
         sharing = v // len(other_lanes)
-        vspeed = float(rng.uniform(*scenario.traffic.speed_mps))
-        # start so that the vehicle is near the view during the pass (blockage happens)
-        y0 = float(rng.uniform(-0.6 * half, 0.6 * half)) + sharing * half
-        movers.append(
-            Mover(f"{kind}_{used[kind]}", float(world.lanes_m[j]), y0,
-                  int(world.lane_directions[j]) * vspeed)
-        )  # fmt: skip
+        same_way = [k for k in other_lanes if world.lane_directions[k] == direction]
+        if same_way and sharing == 0 and rng.random() < scenario.traffic.escort_share:
+            # alongside the UE: a lane of its direction, nearly its speed, close to it
+            j = int(rng.choice(same_way))
+            vspeed = max(0.5, speed + float(rng.uniform(-1.0, 1.0)))
+            y0 = movers[0].y0_m + float(rng.uniform(-10.0, 10.0))
+        else:
+            vspeed = float(rng.uniform(*scenario.traffic.speed_mps))
+            y0 = float(rng.uniform(-0.6 * half, 0.6 * half)) + sharing * half
+        vdir = int(world.lane_directions[j])
+        movers.append(Mover(f"{kind}_{used[kind]}", float(world.lanes_m[j]), y0, vdir * vspeed))
         used[kind] += 1
     p_lo, p_hi = scenario.traffic.pedestrians_per_pass
     for k in range(int(rng.integers(p_lo, p_hi + 1))):
@@ -219,12 +223,19 @@ def placed_objects(pool, placement: tuple[Placement, ...], heading_deg: float, f
     """The active pool objects as world-frame :class:`MeshObject` s (for the object list and
     renders). Instance ids are ``first_instance + position in the pool``."""
     out = []
-    for k, (p, pl) in enumerate(zip(pool, placement)):
+    for k, (p, pl) in enumerate(zip(pool, placement, strict=True)):
         if not pl.active:
             continue
         v = site_to_world(p.vertices_site_m, heading_deg) + pl.base_centre_m
         out.append(
-            MeshObject(p.name, v, p.faces, p.class_name, p.material, first_instance + k,
-                       is_ue=p.name == "ue")
-        )  # fmt: skip
+            MeshObject(
+                p.name,
+                v,
+                p.faces,
+                p.class_name,
+                p.material,
+                first_instance + k,
+                is_ue=p.name == "ue",
+            )
+        )
     return out

@@ -98,8 +98,14 @@ def procedural_world(spec: ProceduralWorld, heading_deg: float, rng: np.random.G
     walk_lo, walk_hi = far_curb + 2.5, far_curb + 2.5 + spec.sidewalk_width_m
     far_edge = walk_hi + spec.building_setback_m[1] + spec.building_depth_m[1] + 30.0
 
-    ground = geo3.quad([[-40.0, -half - 20, 0], [far_edge, -half - 20, 0], [far_edge, half + 20, 0],
-                        [-40.0, half + 20, 0]])  # fmt: skip
+    ground = geo3.quad(
+        [
+            [-40.0, -half - 20, 0],
+            [far_edge, -half - 20, 0],
+            [far_edge, half + 20, 0],
+            [-40.0, half + 20, 0],
+        ]
+    )
     b.add("ground", ground, "ground", "asphalt")
     curb_h = 0.15
     near_walk = geo3.box(
@@ -161,6 +167,8 @@ def procedural_world(spec: ProceduralWorld, heading_deg: float, rng: np.random.G
         near = j % 2 == 0
         x = spec.near_curb_m - 0.5 if near else walk_lo + 0.4
         yp = float(rng.uniform(-half * 0.8, half * 0.8))
+        if near and abs(yp) < 6.0:  # nothing on the BS's own curb right in front of it
+            yp = float(np.copysign(6.0 + abs(yp), yp if yp != 0 else 1.0))
         height = _uniform(rng, spec.pole_height_m)
         b.add(f"pole_{j}", geo3.cylinder(0.12, height, [x, yp, 0.0], 10), "pole", "metal")
         arm_dir = 1.0 if near else -1.0

@@ -1,0 +1,163 @@
+"""Ground truth: ray tracing, the measurement model, renders, writing and resuming."""
+
+import json
+
+import numpy as np
+import pytest
+
+from meshtwin.beams import l2_codebook, steering_vector
+from meshtwin.camera import BSPose
+from meshtwin.data import read_scenario
+from meshtwin.geo import latlon_to_enu
+from meshtwin.synth import generate as gen
+from meshtwin.synth.scenario import load_scenario, scenario_from_dict
+
+from .conftest import EMPTY, TINY
+
+
+def test_written_dataset_reads_back(tiny_dataset, tiny_file):
+    s = load_scenario(tiny_file)
+    ds = read_scenario(tiny_dataset)
+    assert len(ds) == 3
+    assert ds.site.name == "tiny" and ds.site.camera.intrinsics.width_px == 240
+    np.testing.assert_array_equal(ds.index, [1, 2, 3])
+    assert np.all(np.isfinite(ds.powers)) and ds.powers.shape == (3, 64)
+    # the label is the argmax of the written powers (0-based inside, 1-based in the CSV)
+    np.testing.assert_array_equal(ds.beam, np.argmax(ds.powers, axis=1))
+    rows = (tiny_dataset / "tiny.csv").read_text().splitlines()[1:]
+    assert [int(r.split(",")[5]) for r in rows] == list(np.argmax(ds.powers, axis=1) + 1)
+    for i in range(3):
+        meta = json.loads((ds.sidecar_paths[i] / "sample.json").read_text())
+        true = np.array(meta["ue_position_m"])
+        fix = latlon_to_enu(*ds.ue_latlon_deg[i, 0], s.bs.latitude_deg, s.bs.longitude_deg)
+        # DGPS-like noise of 0.1 m per axis: within 5 sigma
+        assert np.linalg.norm(fix[:2] - true[:2]) < 5 * 0.1 * np.sqrt(2)
+        assert ds.image_paths[i][0].is_file()
+        images = np.load(ds.sidecar_paths[i] / "images.npz")
+        assert images["range_m"].shape == (135, 240)
+        ue = [o for o in meta["objects"] if o["is_ue"]]
+        assert len(ue) == 1 and ue[0]["class"] == "car"
+
+
+def test_known_pixel_back_projects_onto_the_true_surface(tiny_dataset):
+    ds = read_scenario(tiny_dataset)
+    meta = json.loads((ds.sidecar_paths[0] / "sample.json").read_text())
+    images = np.load(ds.sidecar_paths[0] / "images.npz")
+    cam = ds.site.camera
+    pts = cam.depth_to_world(images["range_m"], kind="range")
+    world = {o["instance_id"]: o for o in meta["objects"]}
+    from meshtwin.synth.world import build_static_world
+
+    static = {o.name: o for o in build_static_world(scenario_from_dict(TINY)).objects}
+    checked = 0
+    for cls in ("building", "ground", "tree", "pole"):
+        ids = np.unique(images["instance_id"][images["class_id"] == _cid(cls)])
+        for inst in ids[:2]:
+            rows, cols = np.nonzero(images["instance_id"] == inst)
+            k = len(rows) // 2
+            p = pts[rows[k], cols[k]]
+            parts = [static[part["name"]] for part in world[int(inst)]["parts"]]
+            d = min(_distance_to_faces(p, o.vertices_m, o.faces) for o in parts)
+            assert d < 0.01, (cls, inst, d)
+            checked += 1
+    assert checked >= 4
+
+
+def _cid(name):
+    from meshtwin.classes import CLASS_IDS
+
+    return CLASS_IDS[name]
+
+
+def _distance_to_faces(p, vertices, faces, tol=1e-6):
+    """Distance from p (3,) to the plane of every triangle whose interior its projection hits."""
+    a, b, c = (vertices[faces[:, k]] for k in range(3))
+    n = np.cross(b - a, c - a)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    dist = np.sum((p - a) * n, axis=1)
+    q = p - dist[:, None] * n
+    inside = np.ones(len(faces), dtype=bool)
+    for u, v in ((a, b), (b, c), (c, a)):
+        inside &= np.sum(np.cross(v - u, q - u) * n, axis=1) >= -tol
+    return float(np.min(np.abs(dist[inside]))) if inside.any() else np.inf
+
+
+def test_sample_is_a_pure_function_of_its_index(tiny_file):
+    s = load_scenario(tiny_file)
+    warm = [gen.simulate_sample(s, i) for i in (0, 2)]
+    gen._CONTEXTS.clear()
+    fresh = gen.simulate_sample(s, 2)
+    np.testing.assert_allclose(fresh.noiseless_powers_mw, warm[1].noiseless_powers_mw, rtol=1e-3)
+    np.testing.assert_allclose(fresh.powers_mw, warm[1].powers_mw, rtol=1e-3)
+    np.testing.assert_array_equal(fresh.render.instance_id, warm[1].render.instance_id)
+
+
+def test_best_beam_points_at_the_ue_in_an_empty_world(tmp_path):
+    s = scenario_from_dict(EMPTY)
+    cb = l2_codebook()
+    bs = BSPose([0.0, 0.0, s.bs.height_m], s.bs.heading_deg)
+    for i in range(s.num_samples):
+        r = gen.simulate_sample(s, i)
+        az = float(bs.azimuth_deg(r.ue_position_m[None])[0])
+        assert not r.los_blocked
+        if abs(az) < 50:
+            nearest = int(np.argmin(np.abs(cb.steering_deg - az)))
+            assert abs(int(np.argmax(r.powers_mw)) - nearest) <= 1, (az, i)
+        los = r.paths.is_los
+        assert r.paths.azimuth_deg[los][0] == pytest.approx(az, abs=0.01)
+
+
+def test_measurement_model():
+    cb = l2_codebook()
+    h = 1e-4 * steering_vector(12.0)
+    rng = np.random.default_rng(0)
+    clean_only, clean = gen.measure_beam_powers(h, cb.weights, 20.0, 0.0, np.zeros(16), 4, rng)
+    np.testing.assert_allclose(clean_only, clean)
+    np.testing.assert_allclose(clean, 100.0 * np.abs(cb.weights.conj() @ h) ** 2)
+    noise_only, _ = gen.measure_beam_powers(0 * h, cb.weights, 20.0, 1e-9, np.zeros(16), 500, rng)
+    np.testing.assert_allclose(noise_only.mean(), 1e-9, rtol=0.05)
+    # thermal noise floor: kTBF for 100 MHz and 7 dB is -87 dBm
+    assert 10 * np.log10(gen.KT_MW_PER_HZ * 100e6 * 10**0.7) == pytest.approx(-87.0, abs=0.05)
+
+
+def test_generation_resumes_and_never_leaves_partial_samples(tmp_path, tiny_file, monkeypatch):
+    s = load_scenario(tiny_file)
+    root = tmp_path / "out"
+    real = gen.write_one
+    calls = []
+
+    def flaky(scenario, index, writer):
+        calls.append(index)
+        if index == 1:
+            raise KeyboardInterrupt
+        return real(scenario, index, writer)
+
+    monkeypatch.setattr(gen, "write_one", flaky)
+    with pytest.raises(KeyboardInterrupt):
+        gen.generate_scenario(s, root, workers=1)
+    assert len(read_scenario(root)) == 1  # sample 0 is finished and listed
+    assert not list(root.rglob("*.tmp"))
+    monkeypatch.setattr(gen, "write_one", real)
+    summary = gen.generate_scenario(s, root, workers=1)
+    assert (summary["written"], summary["skipped"]) == (2, 1)
+    ds = read_scenario(root)
+    assert len(ds) == 3 and list(ds.seq_index) == [1, 1, 1]
+
+
+@pytest.mark.slow
+def test_parallel_workers_give_the_same_samples(tmp_path, tiny_file, tiny_dataset):
+    s = load_scenario(tiny_file)
+    gen.generate_scenario(s, tmp_path / "par", workers=2, chunk=1)
+    a, b = read_scenario(tiny_dataset), read_scenario(tmp_path / "par")
+    np.testing.assert_allclose(a.powers, b.powers, rtol=1e-3)
+    np.testing.assert_array_equal(a.beam, b.beam)
+
+
+def test_cli_rejects_a_bad_scenario(tmp_path, capsys):
+    from meshtwin.cli import main
+
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"name": "x", "bs": {}, "world": {"kind": "procedural"}}))
+    assert main(["synth", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "bs.latitude_deg: required key is missing" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
