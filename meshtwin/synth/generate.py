@@ -41,6 +41,7 @@ from meshtwin.synth.world import StaticWorld, build_static_world, site_to_world
 __all__ = [
     "SampleResult",
     "generate_scenario",
+    "line_of_sight_report",
     "measure_beam_powers",
     "simulate_sample",
     "site_for",
@@ -548,3 +549,40 @@ def pass_plans_cached(scenario: Scenario):
     """The passes of a scenario (without building a ray-tracing scene)."""
     world = build_static_world(scenario)
     return pass_plans(scenario, world, dynamic_pool(scenario))
+
+
+def line_of_sight_report(scenario: Scenario) -> dict:
+    """Share of samples whose BS -> UE line of sight is blocked, by geometry alone.
+
+    One ray per sample from the BS array centre to the UE antenna, cast against the true meshes
+    (no path solving), so a whole scenario takes seconds. The ground-truth ray tracer agrees:
+    with refraction off, a blocked ray means no line-of-sight path.
+
+    Returns
+    -------
+    dict
+        ``{"samples": n, "blocked_share": x, "blocked_by_class": {class: count}}``.
+    """
+    ctx = _context(scenario)
+    bs = ctx.site.bs.position_m
+    names = {o.name: o.class_name for o in ctx.world.objects}
+    names.update({p.name: p.class_name for p in ctx.pool})
+    blocked_by: dict[str, int] = {}
+    for i in range(scenario.num_samples):
+        place, _ = placements(scenario, ctx.world, ctx.pool, ctx.plans, i)
+        _rt.move_objects(
+            ctx.rts, {pl.name: pl.base_centre_m + ctx.bbox_offsets_m[pl.name] for pl in place}
+        )
+        ue = next(pl.base_centre_m for pl in place if pl.name == "ue")
+        d = ue + [0.0, 0.0, scenario.ue.antenna_height_m] - bs
+        length = float(np.linalg.norm(d))
+        dist, idx, _ = _rt.ray_cast(ctx.rts, bs, (d / length)[None])
+        if dist[0] < length - 0.05 and ctx.rts.names[idx[0]] != "ue":
+            cls = names[ctx.rts.names[idx[0]]]
+            blocked_by[cls] = blocked_by.get(cls, 0) + 1
+    n_blocked = sum(blocked_by.values())
+    return {
+        "samples": scenario.num_samples,
+        "blocked_share": n_blocked / scenario.num_samples,
+        "blocked_by_class": dict(sorted(blocked_by.items())),
+    }

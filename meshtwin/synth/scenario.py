@@ -93,6 +93,7 @@ class ProceduralWorld:
     near_curb_m: float = 6.0
     lane_width_m: float = 3.5
     num_lanes: int = 4
+    one_way: bool = False
     sidewalk_width_m: float = 4.0
     num_buildings: int = 8
     building_height_m: Range = (8.0, 25.0)

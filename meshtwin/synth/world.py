@@ -170,8 +170,10 @@ def procedural_world(spec: ProceduralWorld, heading_deg: float, rng: np.random.G
         if near and abs(yp) < 6.0:  # nothing on the BS's own curb right in front of it
             yp = float(np.copysign(6.0 + abs(yp), yp if yp != 0 else 1.0))
         height = _uniform(rng, spec.pole_height_m)
-        b.add(f"pole_{j}", geo3.cylinder(0.12, height, [x, yp, 0.0], 10), "pole", "metal")
         arm_dir = 1.0 if near else -1.0
+        post = geo3.cylinder(0.12, height, [x, yp, 0.0], 10)
+        arm = geo3.box([1.6, 0.12, 0.12], [x + arm_dir * 0.8, yp, height - 0.25])
+        b.add(f"pole_{j}", _merge([post, arm]), "pole", "metal")
         lamps.append([x + arm_dir * 1.5, yp, height - 0.3])
         if rng.random() < spec.sign_share:
             sign = geo3.box([0.06, 0.8, 0.8], [x + arm_dir * 0.15, yp, 2.2])
@@ -184,6 +186,8 @@ def procedural_world(spec: ProceduralWorld, heading_deg: float, rng: np.random.G
         b.add(f"parked_car_{j}", mesh, "car", "metal")
 
     lane_dirs = np.where(np.arange(spec.num_lanes) < spec.num_lanes / 2, 1, -1)
+    if spec.one_way:
+        lane_dirs = np.ones(spec.num_lanes, dtype=int)
     return StaticWorld(
         objects=tuple(b.objects),
         lanes_m=lanes,
