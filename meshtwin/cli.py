@@ -85,6 +85,68 @@ def _cmd_synth(args: argparse.Namespace) -> int:
     return 0
 
 
+def _parse_latlon(text: str) -> tuple[float, float]:
+    try:
+        lat, lon = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected LAT,LON in degrees (e.g. 33.4203,-111.9291), got {text!r}"
+        ) from None
+    return lat, lon
+
+
+def _cmd_build(args: argparse.Namespace) -> int:
+    import time
+    import warnings
+
+    from meshtwin.reconstruct.build import build_twin
+    from meshtwin.reconstruct.meshing import MeshConfig
+    from meshtwin.twin import TwinWarning
+    from meshtwin.workflows import BuildError, perceive
+
+    t0 = time.perf_counter()
+    try:
+        inputs = perceive(args)
+        config = MeshConfig(
+            method=args.mesh_method, solid=args.solid, triangle_budget=args.triangle_budget
+        )
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", TwinWarning)
+            twin = build_twin(
+                inputs.perception,
+                inputs.site.camera,
+                inputs.site.bs,
+                inputs.site.bs_latlon_deg,
+                inputs.ue_latlon_deg,
+                inputs.site.ue_antenna_height_m,
+                config,
+                source=inputs.source,
+            )
+        t_build = time.perf_counter()
+        twin.save(args.out)
+    except (BuildError, ValueError, FileNotFoundError) as err:
+        print(f"meshtwin build: {err}", file=sys.stderr)
+        return 2
+    t_end = time.perf_counter()
+    for w in caught:
+        print(f"meshtwin build: warning: {w.message}", file=sys.stderr)
+    s = twin.summary()
+    per_class = ", ".join(f"{n} {c}" for c, n in s["objects_per_class"].items()) or "none"
+    timings = dict(inputs.timings_s, **s["timings_s"], export=t_end - t_build)
+    print(
+        f"meshtwin build: {s['objects']} objects ({per_class}); {s['reflectors']} point "
+        f"reflectors; {s['meshes']} meshes, {s['triangles']} triangles; "
+        f"{s['skipped_meshes']} too small to mesh; UE {'seen' if s['ue_seen'] else 'not seen'}"
+    )
+    print(
+        "meshtwin build: time per stage: "
+        + ", ".join(f"{k} {v:.2f} s" for k, v in timings.items())
+        + f"; total {t_end - t0:.2f} s"
+    )
+    print(f"meshtwin build: wrote {args.out}/twin.json, twin.glb, meshes/, sionna/scene.xml")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``meshtwin`` command."""
     parser = argparse.ArgumentParser(
@@ -137,6 +199,98 @@ def build_parser() -> argparse.ArgumentParser:
         help="worker processes (default: 2, or fewer CPU cores); 1 runs in-process",
     )
     p.set_defaults(func=_cmd_synth)
+
+    p = sub.add_parser(
+        "build",
+        help="build the digital twin of one image (meshes, point reflectors, exports)",
+        description=(
+            "Build the digital twin of one camera image: perception (depth, instances, classes), "
+            "back-projection, the paper's point reflectors, one mesh with a radio material per "
+            "object, and the ground. Writes twin.json, twin.glb, meshes/*.ply and a Sionna RT "
+            "scene (sionna/scene.xml) into --out. Either a dataset sample "
+            "(DATASET_DIR --index I) or a single photo (--image, --ue-gps, --site)."
+        ),
+    )
+    p.add_argument(
+        "dataset",
+        nargs="?",
+        metavar="DATASET_DIR",
+        help="DeepSense-layout scenario folder (real or synthetic)",
+    )
+    p.add_argument(
+        "--index",
+        type=int,
+        metavar="I",
+        help="sample index (the CSV's 'index' column) of DATASET_DIR",
+    )
+    p.add_argument("--image", metavar="IMG", help="a single photo instead of a dataset sample")
+    p.add_argument(
+        "--ue-gps", type=_parse_latlon, metavar="LAT,LON", help="UE GPS fix for --image, in degrees"
+    )
+    p.add_argument(
+        "--site",
+        metavar="SITE_FILE",
+        help="site file (BS pose, camera, codebook); required with --image, "
+        "default DATASET_DIR/site.json",
+    )
+    p.add_argument(
+        "--perception",
+        choices=["oracle", "noisy", "onnx"],
+        default=None,
+        help="perception backend: oracle (ground-truth sidecars of synthetic data), "
+        "noisy (oracle degraded by --noise), onnx (your model files); default "
+        "oracle for a dataset sample, onnx for --image",
+    )
+    p.add_argument(
+        "--noise",
+        default="mild",
+        metavar="PRESET",
+        help="noise preset for --perception noisy: clean, mild or harsh",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the noisy backend")
+    p.add_argument("--depth-model", metavar="F", help="ONNX depth model (onnx backend)")
+    p.add_argument(
+        "--depth-kind",
+        choices=["relative", "metric"],
+        default="relative",
+        help="relative inverse depth (Depth Anything V2; scaled with the ground "
+        "plane) or metric depth in metres (PixelFormer-like)",
+    )
+    p.add_argument(
+        "--detector", metavar="F", help="ONNX YOLOv8/YOLO11 detector or -seg export (onnx backend)"
+    )
+    p.add_argument(
+        "--segmenter",
+        metavar="ENCODER,DECODER",
+        help="Segment Anything encoder and decoder ONNX files, comma-separated, "
+        "prompted with the detections (onnx backend)",
+    )
+    p.add_argument(
+        "--semantic",
+        metavar="F",
+        help="ONNX semantic segmentation model for classes COCO lacks (tree, pole, "
+        "building); without it geometric rules are used",
+    )
+    p.add_argument(
+        "--mesh-method",
+        choices=["grid", "box"],
+        default="grid",
+        help="grid: depth-grid meshes (default); box: upright boxes",
+    )
+    p.add_argument(
+        "--solid",
+        action="store_true",
+        help="extrude each surface into a closed solid by a class-prior thickness",
+    )
+    p.add_argument(
+        "--triangle-budget",
+        type=int,
+        default=1500,
+        metavar="N",
+        help="maximum triangles per object mesh (default 1500)",
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="folder to write the twin to")
+    p.set_defaults(func=_cmd_build)
     return parser
 
 

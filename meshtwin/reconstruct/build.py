@@ -1,0 +1,218 @@
+"""From perception to a :class:`meshtwin.twin.DigitalTwin`: back-projection, point reflectors,
+UE identification, meshes and materials (the paper's Section III-A, plus meshes).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+import warnings
+from types import MappingProxyType
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from meshtwin.camera import BSPose, Camera, in_image
+from meshtwin.constants import REFLECTANCE_BY_CLASS
+from meshtwin.geo import latlon_to_enu
+from meshtwin.materials import material_for_class
+from meshtwin.perception.base import PerceptionResult
+from meshtwin.reconstruct.meshing import MeshConfig, ObjectMesh, ground_plane, mesh_object
+from meshtwin.twin import DigitalTwin, PointReflector, TwinObject, TwinWarning
+
+__all__ = [
+    "REFLECTOR_CLASS",
+    "UE_MATCH_RADIUS_M",
+    "build_twin",
+    "identify_ue",
+    "object_points",
+    "point_reflector",
+    "range_image",
+]
+
+#: Class whose paper reflectance (tree 0.3, car 1.0, pole 0.6) each detected class uses. The paper
+#: names three classes; other vehicles reflect like cars and signs like poles (an extension).
+#: Buildings, persons and the ground are not point reflectors, as in the paper.
+REFLECTOR_CLASS = MappingProxyType(
+    {
+        "tree": "tree",
+        "car": "car",
+        "van": "car",
+        "bus": "car",
+        "truck": "car",
+        "pole": "pole",
+        "sign": "pole",
+    }
+)
+
+#: The UE is the object with a point within this horizontal distance of the GPS fix [m].
+UE_MATCH_RADIUS_M = 3.0
+
+
+def object_points(perception: PerceptionResult, camera: Camera) -> dict[int, NDArray]:
+    """Back-project every instance's pixels with depth into world points.
+
+    Returns
+    -------
+    dict of instance id -> ndarray, shape (num_pixels, 3) [m], ENU
+    """
+    if perception.shape != (camera.intrinsics.height_px, camera.intrinsics.width_px):
+        raise ValueError(
+            f"perception is {perception.shape[1]}x{perception.shape[0]} px but the camera is "
+            f"{camera.intrinsics.width_px}x{camera.intrinsics.height_px} px"
+        )
+    pts = camera.depth_to_world(perception.depth_m, kind=perception.depth_kind)
+    ok = np.all(np.isfinite(pts), axis=-1)
+    out = {}
+    for inst in perception.instances:
+        m = (perception.instance_id == inst.instance_id) & ok
+        out[inst.instance_id] = pts[m]
+    return out
+
+
+def point_reflector(points_m: NDArray, class_name: str, bs: BSPose) -> PointReflector | None:
+    """The paper's point reflector: mean 3-D position of the object's pixels, its azimuth from the
+    BS, and the reflectance of its class; None for classes that are not reflectors."""
+    key = REFLECTOR_CLASS.get(class_name)
+    if key is None or len(points_m) == 0:
+        return None
+    pos = points_m.mean(axis=0)
+    return PointReflector(pos, float(bs.azimuth_deg(pos[None])[0]), REFLECTANCE_BY_CLASS[key])
+
+
+def identify_ue(points: dict[int, NDArray], ue_xy_m: NDArray) -> tuple[int | None, float]:
+    """The object closest to the GPS fix: smallest horizontal distance from any of its points.
+
+    Returns
+    -------
+    (instance id or None, distance [m])
+        None when no object lies within :data:`UE_MATCH_RADIUS_M`.
+    """
+    best, best_d = None, np.inf
+    for k, p in points.items():
+        if len(p) == 0:
+            continue
+        d = float(np.min(np.linalg.norm(p[:, :2] - ue_xy_m[:2], axis=1)))
+        if d < best_d:
+            best, best_d = k, d
+    return (best if best_d <= UE_MATCH_RADIUS_M else None), best_d
+
+
+def build_twin(
+    perception: PerceptionResult,
+    camera: Camera,
+    bs: BSPose,
+    reference_latlon_deg: ArrayLike,
+    ue_latlon_deg: ArrayLike,
+    ue_antenna_height_m: float,
+    mesh_config: MeshConfig = MeshConfig(),
+    source: dict | None = None,
+) -> DigitalTwin:
+    """Build the digital twin of one image.
+
+    Parameters
+    ----------
+    perception : PerceptionResult
+    camera : Camera
+    bs : BSPose
+    reference_latlon_deg : array_like, shape (2,)
+        GPS of the world frame's origin (the ground below the BS) [deg].
+    ue_latlon_deg : array_like, shape (2,)
+        UE GPS fix [deg].
+    ue_antenna_height_m : float
+        UE antenna height above the ground [m].
+    mesh_config : MeshConfig
+    source : dict, optional
+        Provenance recorded in the twin (dataset, sample index, perception backend).
+
+    Returns
+    -------
+    DigitalTwin
+        Its ``info`` holds the time per stage [s], the objects skipped (too few pixels), and
+        warnings (no instances; UE not seen).
+    """
+    ref = np.asarray(reference_latlon_deg, dtype=np.float64)
+    ue_ll = np.asarray(ue_latlon_deg, dtype=np.float64).reshape(-1)
+    if ref.shape != (2,) or ue_ll.shape != (2,):
+        raise ValueError("reference_latlon_deg and ue_latlon_deg must be (latitude, longitude)")
+    timings = {}
+    notes: list[str] = []
+    t0 = time.perf_counter()
+    points = object_points(perception, camera)
+    ue_xyz = latlon_to_enu(ue_ll[0], ue_ll[1], ref[0], ref[1])
+    ue_xyz = np.array([ue_xyz[0], ue_xyz[1], float(ue_antenna_height_m)])
+    ue_id, ue_dist = identify_ue(points, ue_xyz)
+    uv, front = camera.project(ue_xyz[None])
+    in_view = bool(front[0] and in_image(uv, camera.intrinsics)[0])
+    if not in_view:
+        notes.append("the UE's GPS fix is outside the camera's view: UE not seen")
+        ue_id = None
+    elif ue_id is None:
+        notes.append(
+            f"no object within {UE_MATCH_RADIUS_M} m of the UE's GPS fix "
+            f"(nearest {ue_dist:.1f} m): UE not seen"
+        )
+    timings["reconstruction"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    objects, skipped = [], []
+    rng = range_image(perception, camera)
+    for inst in perception.instances:
+        name = f"{inst.class_name}_{inst.instance_id}"
+        pts = points[inst.instance_id]
+        is_ue = inst.instance_id == ue_id
+        mesh: ObjectMesh | None = None
+        if len(pts):
+            mask = perception.instance_id == inst.instance_id
+            mesh = mesh_object(mask, rng, camera, inst.class_name, mesh_config, name)
+        if mesh is None:
+            skipped.append(name)
+        objects.append(
+            TwinObject(
+                object_id=inst.instance_id,
+                name=name,
+                class_name=inst.class_name,
+                score=float(inst.score),
+                material=material_for_class(inst.class_name).name,
+                points_m=pts.astype(np.float32),
+                reflector=None if is_ue else point_reflector(pts, inst.class_name, bs),
+                mesh=mesh,
+                is_ue=is_ue,
+            )
+        )
+    gv, gf = ground_plane(bs.heading_deg)
+    timings["meshing"] = time.perf_counter() - t0
+    if not perception.instances:
+        notes.append("perception found no instances: the twin holds only the ground")
+    if skipped:
+        notes.append(f"{len(skipped)} object(s) too small to mesh: {', '.join(skipped[:8])}")
+    for n in notes:
+        warnings.warn(n, TwinWarning, stacklevel=2)
+    info = {
+        "source": dict(source or {}),
+        "perception": perception.backend,
+        "timings_s": timings,
+        "skipped_meshes": skipped,
+        "warnings": notes,
+        "ue_match_distance_m": None if not np.isfinite(ue_dist) else ue_dist,
+        "mesh_config": dataclasses.asdict(mesh_config),
+    }
+    return DigitalTwin(
+        objects=tuple(objects),
+        ground=ObjectMesh(gv, gf, "plane"),
+        camera=camera,
+        bs=bs,
+        reference_latlon_deg=ref,
+        ue_position_m=ue_xyz,
+        ue_seen=ue_id is not None,
+        ue_object_id=ue_id,
+        info=info,
+    )
+
+
+def range_image(perception: PerceptionResult, camera: Camera) -> NDArray:
+    """Range depth (H, W) [m] of a perception result (converted when it holds z-depth)."""
+    if perception.depth_kind == "range":
+        return perception.depth_m
+    pts = camera.depth_to_world(perception.depth_m, kind="z")
+    return np.linalg.norm(pts - camera.pose.position_m, axis=-1)

@@ -1,0 +1,423 @@
+"""Per-object meshes from a depth map: grid triangulation, robust smoothing, decimation, solids,
+class-prior primitives and the ground plane.
+
+The default (``"grid"``) follows the measurements in ``shared/notes/perception-and-meshing.md``
+§1: depth-grid triangulation of the object's pixels with a relative depth-jump filter and
+small-component removal; the pixels that survive are smoothed (3x3 median, then a normalised
+Gaussian on log-range restricted to them, so flying pixels never smear into the surface) and
+re-triangulated; quadric decimation brings the mesh to a per-object triangle budget. ``solid=True``
+extrudes the front surface along the viewing rays by a class-prior thickness into a closed solid.
+Thin objects whose masks are too narrow (poles, trunks) become class-prior vertical cylinders at
+their ground-contact point; an upright box is the last fallback. Every mesh is validated (finite,
+consistent winding, no degenerate faces) before it is returned.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from types import MappingProxyType
+
+import numpy as np
+import trimesh
+from numpy.typing import NDArray
+from scipy import ndimage, sparse
+from scipy.sparse.csgraph import connected_components
+
+from meshtwin import geometry as geo3
+from meshtwin.camera import Camera, pixel_centres, rotation_bs_to_world
+from meshtwin.reconstruct import _o3d
+
+__all__ = [
+    "CLASS_THICKNESS_M",
+    "MeshConfig",
+    "ObjectMesh",
+    "grid_triangulate",
+    "ground_plane",
+    "mesh_object",
+    "prior_cylinder",
+    "upright_box",
+    "validate_mesh",
+]
+
+#: Depth of an object behind its visible surface [m], per class (extrusion of solids).
+CLASS_THICKNESS_M = MappingProxyType(
+    {
+        "building": 10.0,
+        "tree": 3.0,
+        "pole": 0.25,
+        "sign": 0.05,
+        "car": 1.8,
+        "van": 2.0,
+        "bus": 2.5,
+        "truck": 2.5,
+        "person": 0.4,
+    }
+)
+
+#: Triangle budget per class after decimation (flat facades need few triangles).
+CLASS_TRIANGLE_BUDGET = MappingProxyType(
+    {"building": 400, "tree": 1500, "pole": 200, "sign": 100, "person": 300}
+)
+
+#: The depth grid is subsampled so that it has at most this many times the triangle budget.
+GRID_OVERSAMPLING = 4.0
+
+#: Classes that become vertical cylinders when their mask is thin.
+CYLINDER_CLASSES = frozenset({"pole", "tree", "person"})
+
+
+@dataclasses.dataclass(frozen=True)
+class MeshConfig:
+    """Meshing parameters.
+
+    Attributes
+    ----------
+    method : {"grid", "box"}
+        ``"grid"``: depth-grid triangulation (default); ``"box"``: upright boxes for every object.
+    rel_jump : float
+        Drop a triangle whose vertex ranges differ by more than this fraction.
+    min_component_share : float
+        Drop connected components with fewer faces than this share of the largest.
+    smooth_sigma_px : float
+        Gaussian smoothing of log-range over the surviving pixels [px]; 0 disables smoothing.
+    triangle_budget : int
+        Decimation target for classes not in :data:`CLASS_TRIANGLE_BUDGET`.
+    solid : bool
+        Extrude the front surface into a closed solid by :data:`CLASS_THICKNESS_M`.
+    thin_width_px : float
+        Masks whose median row width is below this (or with fewer than ``min_pixels`` pixels)
+        become class-prior primitives.
+    min_pixels : int
+        Objects with fewer pixels are not meshed (skipped and counted).
+    """
+
+    method: str = "grid"
+    rel_jump: float = 0.07
+    min_component_share: float = 0.05
+    smooth_sigma_px: float = 1.5
+    triangle_budget: int = 1500
+    solid: bool = False
+    thin_width_px: float = 6.0
+    min_pixels: int = 12
+
+    def __post_init__(self) -> None:
+        if self.method not in ("grid", "box"):
+            raise ValueError(f"MeshConfig.method must be 'grid' or 'box', got {self.method!r}")
+        if not self.rel_jump > 0:
+            raise ValueError("MeshConfig.rel_jump must be positive")
+        if int(self.triangle_budget) < 4:
+            raise ValueError("MeshConfig.triangle_budget must be >= 4")
+
+
+@dataclasses.dataclass(frozen=True)
+class ObjectMesh:
+    """A validated mesh and how it was made.
+
+    Attributes
+    ----------
+    vertices_m : ndarray, shape (n, 3) [m], ENU
+    faces : ndarray, shape (m, 3), int
+    method : str
+        ``"grid"``, ``"grid+solid"``, ``"cylinder"`` or ``"box"``.
+    """
+
+    vertices_m: NDArray
+    faces: NDArray
+    method: str
+
+
+# --- validation ---------------------------------------------------------------------------------
+
+
+def validate_mesh(vertices: NDArray, faces: NDArray, name: str) -> tuple[NDArray, NDArray]:
+    """Remove degenerate faces and unused vertices, make the winding consistent, then check.
+
+    Raises ValueError (naming the mesh) if nothing valid is left.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if not np.all(np.isfinite(v)):
+        raise ValueError(f"mesh {name!r}: non-finite vertices")
+    if len(f):
+        tri = v[f]
+        area2 = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+        f = f[(area2 > 1e-9) & (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
+    if not len(f):
+        raise ValueError(f"mesh {name!r}: no non-degenerate faces")
+    used, inverse = np.unique(f, return_inverse=True)
+    v, f = v[used], inverse.reshape(-1, 3)
+    m = trimesh.Trimesh(v, f, process=False)
+    if not m.is_winding_consistent:
+        trimesh.repair.fix_winding(m)
+        v, f = np.asarray(m.vertices), np.asarray(m.faces, dtype=np.int64)
+    geo3.check_mesh(v, f, name)
+    return v, f
+
+
+# --- grid triangulation -------------------------------------------------------------------------
+
+
+def grid_triangulate(
+    points: NDArray,
+    valid: NDArray,
+    range_m: NDArray,
+    eye_m: NDArray,
+    rel_jump: float,
+    min_component_share: float,
+) -> tuple[NDArray, NDArray, NDArray]:
+    """Triangulate a depth grid: two triangles per 2x2 block of valid pixels.
+
+    Each block is split along its shorter 3-D diagonal; triangles whose vertex ranges differ by
+    more than ``rel_jump`` (relative) are dropped (depth discontinuities, flying pixels); faces are
+    wound to face the eye; connected components smaller than ``min_component_share`` of the
+    largest are dropped.
+
+    Parameters
+    ----------
+    points : ndarray, shape (h, w, 3)
+        3-D point per pixel [m].
+    valid : ndarray of bool, shape (h, w)
+    range_m : ndarray, shape (h, w)
+        Range per pixel [m] (for the jump test).
+    eye_m : ndarray, shape (3,)
+        Camera centre [m].
+
+    Returns
+    -------
+    vertices : ndarray, shape (n, 3)
+    faces : ndarray, shape (m, 3)
+    used : ndarray of bool, shape (h, w)
+        Pixels referenced by a kept face.
+    """
+    h, w = valid.shape
+    idx = np.arange(h * w).reshape(h, w)
+    a, b = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel()
+    c, d = idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
+    ok = valid.ravel()
+    block = ok[a] & ok[b] & ok[c] & ok[d]
+    a, b, c, d = a[block], b[block], c[block], d[block]
+    p = points.reshape(-1, 3)
+    diag1 = np.linalg.norm(p[a] - p[d], axis=1) <= np.linalg.norm(p[b] - p[c], axis=1)
+    t1 = np.where(diag1[:, None], np.stack([a, c, d], 1), np.stack([a, c, b], 1))
+    t2 = np.where(diag1[:, None], np.stack([a, d, b], 1), np.stack([b, c, d], 1))
+    faces = np.concatenate([t1, t2])
+    r = range_m.reshape(-1)[faces]
+    faces = faces[r.max(axis=1) / np.maximum(r.min(axis=1), 1e-9) - 1.0 <= rel_jump]
+    if len(faces):
+        tri = p[faces]
+        normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        away = np.sum(normal * (eye_m - tri[:, 0]), axis=1) < 0
+        faces[away] = faces[away][:, [0, 2, 1]]
+        # connected components through shared vertices
+        n = h * w
+        rows = np.concatenate([faces[:, 0], faces[:, 1]])
+        cols = np.concatenate([faces[:, 1], faces[:, 2]])
+        graph = sparse.coo_matrix((np.ones(rows.size), (rows, cols)), shape=(n, n))
+        _, label = connected_components(graph, directed=False)
+        face_label = label[faces[:, 0]]
+        counts = np.bincount(face_label)
+        faces = faces[counts[face_label] >= min_component_share * counts.max()]
+    used = np.zeros(h * w, dtype=bool)
+    used[faces.ravel()] = True
+    uniq, inverse = np.unique(faces, return_inverse=True)
+    return p[uniq], inverse.reshape(-1, 3), used.reshape(h, w)
+
+
+def _smooth_log_range(range_m: NDArray, trusted: NDArray, sigma_px: float) -> NDArray:
+    """3x3 median then normalised Gaussian of log-range, both over trusted pixels only."""
+    logr = np.where(trusted, np.log(np.where(trusted, range_m, 1.0)), np.nan)
+    padded = np.pad(logr, 1, constant_values=np.nan)
+    h, w = logr.shape
+    stack = np.stack([padded[i : i + h, j : j + w] for i in range(3) for j in range(3)])
+    with np.errstate(all="ignore"):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN windows outside the mask
+            med = np.nanmedian(stack, axis=0)
+    med = np.where(trusted, med, 0.0)
+    wgt = trusted.astype(np.float64)
+    num = ndimage.gaussian_filter(med * wgt, sigma_px, mode="constant")
+    den = ndimage.gaussian_filter(wgt, sigma_px, mode="constant")
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.exp(num / den)
+    return np.where(trusted, out, np.nan)
+
+
+def _crop(mask: NDArray, pad: int = 1) -> tuple[slice, slice]:
+    rows, cols = np.nonzero(mask)
+    r0, r1 = max(rows.min() - pad, 0), min(rows.max() + pad + 1, mask.shape[0])
+    c0, c1 = max(cols.min() - pad, 0), min(cols.max() + pad + 1, mask.shape[1])
+    return slice(r0, r1), slice(c0, c1)
+
+
+def _extrude(vertices, faces, eye_m, thickness_m):
+    """Close an open front surface into a solid by pushing a copy back along the viewing rays."""
+    v, f = _o3d.remove_non_manifold(vertices, faces)
+    if len(f) == 0:
+        raise ValueError("nothing left to extrude")
+    rays = v - eye_m
+    rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+    back = v + rays * thickness_m
+    n = len(v)
+    edges = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    key = np.sort(edges, axis=1)
+    _, inv, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    boundary = edges[counts[inv.ravel()] == 1]
+    # the front faces the eye; the back copy faces away; side quads follow the front's edges
+    sides = np.concatenate(
+        [
+            np.stack([boundary[:, 1], boundary[:, 0], boundary[:, 0] + n], 1),
+            np.stack([boundary[:, 1], boundary[:, 0] + n, boundary[:, 1] + n], 1),
+        ]
+    )
+    faces_all = np.concatenate([f, f[:, [0, 2, 1]] + n, sides])
+    return np.concatenate([v, back]), faces_all
+
+
+# --- primitives ---------------------------------------------------------------------------------
+
+
+def prior_cylinder(points_m: NDArray, mask: NDArray, range_m: NDArray, camera: Camera):
+    """A closed vertical cylinder standing on the ground below the object's points.
+
+    The axis passes through the median horizontal position of the points; the radius is half the
+    median mask row width back-projected at the median range (clamped to 0.05-1.0 m); the
+    cylinder spans from the ground (z = 0) to the highest point.
+    """
+    xy = np.median(points_m[:, :2], axis=0)
+    top = float(np.max(points_m[:, 2]))
+    widths = mask.sum(axis=1)
+    width_px = float(np.median(widths[widths > 0]))
+    radius = 0.5 * width_px * float(np.median(range_m[mask])) / camera.intrinsics.fx_px
+    radius = float(np.clip(radius, 0.05, 1.0))
+    return geo3.cylinder(radius, max(top, 0.3), [xy[0], xy[1], 0.0], sections=12)
+
+
+def upright_box(points_m: NDArray):
+    """A gravity-aligned box around the points: yaw from the 2-D principal axis of their ground
+    projection, from the ground (z = 0) to their highest point; sides at least 0.2 m."""
+    xy = points_m[:, :2]
+    centre = xy.mean(axis=0)
+    if len(xy) >= 3 and np.ptp(xy, axis=0).max() > 1e-6:
+        _, _, vt = np.linalg.svd(xy - centre, full_matrices=False)
+        axis = vt[0]
+    else:
+        axis = np.array([1.0, 0.0])
+    yaw = float(np.degrees(np.arctan2(axis[1], axis[0])))
+    c, s = np.cos(np.radians(yaw)), np.sin(np.radians(yaw))
+    local = (xy - centre) @ np.array([[c, -s], [s, c]])
+    lo, hi = local.min(axis=0), local.max(axis=0)
+    ext = np.maximum(hi - lo, 0.2)
+    mid = (lo + hi) / 2
+    base = centre + np.array([[c, -s], [s, c]]) @ mid
+    height = max(float(points_m[:, 2].max()), 0.2)
+    return geo3.box([ext[0], ext[1], height], [base[0], base[1], 0.0], yaw)
+
+
+def ground_plane(
+    heading_deg: float, near_m: float = -30.0, far_m: float = 200.0, half_width_m: float = 200.0
+):
+    """The flat ground z = 0 as a quad around the BS: site-frame x (boresight) in
+    [near_m, far_m] and |y| <= half_width_m [m].
+
+    Returns vertices (4, 3) [m] (ENU) and faces (2, 3), normal up.
+    """
+    corners = np.array(
+        [
+            [near_m, -half_width_m, 0.0],
+            [far_m, -half_width_m, 0.0],
+            [far_m, half_width_m, 0.0],
+            [near_m, half_width_m, 0.0],
+        ]
+    )
+    return geo3.quad(corners @ rotation_bs_to_world(heading_deg).T)
+
+
+# --- the per-object entry point -----------------------------------------------------------------
+
+
+def mesh_object(
+    mask: NDArray,
+    range_m: NDArray,
+    camera: Camera,
+    class_name: str,
+    config: MeshConfig,
+    name: str,
+) -> ObjectMesh | None:
+    """Mesh one object from its mask and the (range) depth image.
+
+    Parameters
+    ----------
+    mask : ndarray of bool, shape (H, W)
+        The object's pixels.
+    range_m : ndarray, shape (H, W)
+        Range depth [m]; non-finite or non-positive where unknown.
+    camera : Camera
+    class_name : str
+    config : MeshConfig
+    name : str
+        For error messages.
+
+    Returns
+    -------
+    ObjectMesh or None
+        None when the object has too few pixels with depth (the caller counts it as skipped).
+    """
+    good = mask & np.isfinite(range_m) & (range_m > 0)
+    if good.sum() < config.min_pixels:
+        return None
+    rs, cs = _crop(good)
+    sub = good[rs, cs]
+    rng = np.where(sub, range_m[rs, cs], np.nan)
+    centres = pixel_centres(camera.intrinsics)[rs, cs]
+    rays = camera.pixel_to_world_ray(centres)
+    eye = camera.pose.position_m
+    pts = eye + rays * np.nan_to_num(rng)[..., None]
+    obj_points = pts[sub]
+
+    widths = sub.sum(axis=1)
+    thin = float(np.median(widths[widths > 0])) < config.thin_width_px
+    if config.method == "box":
+        return ObjectMesh(*validate_mesh(*upright_box(obj_points), name), "box")
+    if class_name == "pole" or (thin and class_name in CYLINDER_CLASSES):
+        v, f = prior_cylinder(obj_points, sub, rng, camera)
+        return ObjectMesh(*validate_mesh(v, f, name), "cylinder")
+
+    budget = min(
+        CLASS_TRIANGLE_BUDGET.get(class_name, config.triangle_budget), config.triangle_budget
+    )
+    # Subsample the grid so that decimation starts from at most ~GRID_OVERSAMPLING x the budget:
+    # quadric decimation cost grows with its input, and a coarser grid loses nothing the budget
+    # keeps (2 triangles per pixel block).
+    stride = max(1, int(np.ceil(np.sqrt(2.0 * sub.sum() / (GRID_OVERSAMPLING * budget)))))
+    sub_s, rng_s, rays_s = (
+        sub[::stride, ::stride],
+        rng[::stride, ::stride],
+        rays[::stride, ::stride],
+    )
+    pts_s = pts[::stride, ::stride]
+    jump = config.rel_jump * stride
+    v, f, used = grid_triangulate(
+        pts_s, sub_s, np.nan_to_num(rng_s), eye, jump, config.min_component_share
+    )
+    if config.smooth_sigma_px > 0 and used.sum() >= 4:
+        smooth = _smooth_log_range(np.nan_to_num(rng_s), used, config.smooth_sigma_px / stride)
+        pts2 = eye + rays_s * np.nan_to_num(smooth)[..., None]
+        v, f, _ = grid_triangulate(
+            pts2, used, np.nan_to_num(smooth), eye, jump, config.min_component_share
+        )
+    if len(f) < 2:
+        return ObjectMesh(*validate_mesh(*upright_box(obj_points), name), "box")
+    v, f = _o3d.decimate(v, f, budget)
+    method = "grid"
+    if config.solid:
+        try:
+            v, f = _extrude(v, f, eye, CLASS_THICKNESS_M.get(class_name, 1.0))
+            method = "grid+solid"
+        except ValueError:
+            method = "grid"
+    try:
+        return ObjectMesh(*validate_mesh(v, f, name), method)
+    except ValueError:
+        return ObjectMesh(*validate_mesh(*upright_box(obj_points), name), "box")

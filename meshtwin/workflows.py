@@ -1,0 +1,173 @@
+"""Glue between files and stages for the command line: pick a sample or a photo, load the site,
+read and check the image, and run the chosen perception backend.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+from PIL import Image, UnidentifiedImageError
+
+from meshtwin.data.site import Site, load_site
+from meshtwin.perception.base import PerceptionError, PerceptionResult
+
+__all__ = ["BuildError", "BuildInputs", "perceive", "read_image"]
+
+
+class BuildError(ValueError):
+    """The inputs of a build are inconsistent or unreadable (the message says which)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class BuildInputs:
+    """What the twin builder needs, resolved from the command line.
+
+    Attributes
+    ----------
+    perception : PerceptionResult
+    site : Site
+    ue_latlon_deg : ndarray, shape (2,)
+    source : dict
+        Provenance (dataset, index, image, backend).
+    timings_s : dict
+        Seconds spent loading and in perception.
+    """
+
+    perception: PerceptionResult
+    site: Site
+    ue_latlon_deg: NDArray
+    source: dict
+    timings_s: dict
+
+
+def read_image(path: str | Path, site: Site) -> NDArray:
+    """Read an RGB image and check its size against the site's camera.
+
+    Returns
+    -------
+    ndarray, shape (H, W, 3), uint8
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise BuildError(f"image {str(p)!r} does not exist")
+    try:
+        with Image.open(p) as im:
+            rgb = np.asarray(im.convert("RGB"))
+    except (UnidentifiedImageError, OSError) as err:
+        raise BuildError(f"image {str(p)!r} cannot be read: {err}") from None
+    k = site.camera.intrinsics
+    if rgb.shape[:2] != (k.height_px, k.width_px):
+        raise BuildError(
+            f"image {str(p)!r} is {rgb.shape[1]}x{rgb.shape[0]} px, but the site's camera is "
+            f"{k.width_px}x{k.height_px} px (fix the image or the site file's camera)"
+        )
+    return rgb
+
+
+def _onnx_perception(args, site: Site):
+    from meshtwin.perception.onnx_backend import build_onnx_perception
+
+    return build_onnx_perception(
+        camera=site.camera,
+        depth_model=args.depth_model,
+        depth_kind=args.depth_kind,
+        detector=args.detector,
+        segmenter=args.segmenter,
+        semantic=args.semantic,
+    )
+
+
+def perceive(args) -> BuildInputs:
+    """Resolve ``meshtwin build``'s arguments and run perception.
+
+    ``args`` has the attributes of the ``build`` sub-command (dataset, index, image, ue_gps, site,
+    perception, noise, seed, depth_model, depth_kind, detector, segmenter, semantic).
+    """
+    t0 = time.perf_counter()
+    if (args.dataset is None) == (args.image is None):
+        raise BuildError(
+            "give either DATASET_DIR with --index, or --image with --ue-gps and --site"
+        )
+    try:
+        if args.image is not None:
+            return _perceive_photo(args, t0)
+        return _perceive_sample(args, t0)
+    except PerceptionError as err:
+        raise BuildError(str(err)) from None
+
+
+def _perceive_photo(args, t0: float) -> BuildInputs:
+    if args.ue_gps is None or args.site is None:
+        raise BuildError("--image needs --ue-gps LAT,LON and --site SITE_FILE")
+    backend = args.perception or "onnx"
+    if backend != "onnx":
+        raise BuildError(
+            f"--perception {backend} needs the ground-truth sidecars of a synthetic dataset "
+            "sample; a single photo needs --perception onnx"
+        )
+    site = load_site(args.site)
+    rgb = read_image(args.image, site)
+    t1 = time.perf_counter()
+    perception = _onnx_perception(args, site).run(rgb)
+    t2 = time.perf_counter()
+    source = {"image": str(Path(args.image).resolve()), "perception": "onnx"}
+    return BuildInputs(
+        perception,
+        site,
+        np.asarray(args.ue_gps, dtype=np.float64),
+        source,
+        {"load": t1 - t0, "perception": t2 - t1},
+    )
+
+
+def _perceive_sample(args, t0: float) -> BuildInputs:
+    from meshtwin.data import read_dataset
+
+    if args.index is None:
+        raise BuildError("DATASET_DIR needs --index I (a value of the CSV's 'index' column)")
+    site = load_site(args.site) if args.site else None
+    ds = read_dataset(args.dataset, site=site)
+    if ds.site is None:
+        raise BuildError(
+            f"{args.dataset}: no site.json; real DeepSense data has no BS heading or camera "
+            "calibration, give them with --site SITE_FILE"
+        )
+    rows = np.nonzero(ds.index == args.index)[0]
+    if rows.size == 0:
+        raise BuildError(
+            f"{args.dataset}: no sample with index {args.index} "
+            f"(indices run from {int(ds.index.min())} to {int(ds.index.max())})"
+        )
+    row = int(rows[0])
+    sample = ds[row]
+    rgb = read_image(sample.image_path, ds.site)
+    t1 = time.perf_counter()
+    backend = args.perception or "oracle"
+    shape = rgb.shape[:2]
+    if backend == "oracle":
+        from meshtwin.perception.oracle import oracle_perception
+
+        perception = oracle_perception(ds.sidecar_paths[row], shape)
+    elif backend == "noisy":
+        from meshtwin.perception.noisy import noisy_perception
+
+        perception = noisy_perception(ds.sidecar_paths[row], args.noise, args.seed, shape)
+    else:
+        perception = _onnx_perception(args, ds.site).run(rgb)
+    t2 = time.perf_counter()
+    source = {
+        "dataset": str(Path(args.dataset).resolve()),
+        "index": int(args.index),
+        "perception": backend if backend != "noisy" else f"noisy:{args.noise}",
+    }
+    return BuildInputs(
+        perception,
+        ds.site,
+        np.asarray(sample.ue_latlon_deg).reshape(-1, 2)[-1],
+        source,
+        {"load": t1 - t0, "perception": t2 - t1},
+    )
