@@ -98,7 +98,8 @@ class PerceptionResult:
         unknown = present - set(ids)
         if unknown:
             raise ValueError(
-                f"PerceptionResult.instance_id contains ids without an Instance: {sorted(unknown)[:5]}"
+                "PerceptionResult.instance_id contains ids without an Instance: "
+                f"{sorted(unknown)[:5]}"
             )
         object.__setattr__(self, "depth_m", depth)
         object.__setattr__(self, "instance_id", inst.astype(np.int32, copy=False))

@@ -17,7 +17,13 @@ from meshtwin.constants import REFLECTANCE_BY_CLASS
 from meshtwin.geo import latlon_to_enu
 from meshtwin.materials import material_for_class
 from meshtwin.perception.base import PerceptionResult
-from meshtwin.reconstruct.meshing import MeshConfig, ObjectMesh, ground_plane, mesh_object
+from meshtwin.reconstruct.meshing import (
+    DEFAULT_SMOOTH_SIGMA_PX,
+    MeshConfig,
+    ObjectMesh,
+    ground_plane,
+    mesh_object,
+)
 from meshtwin.twin import DigitalTwin, PointReflector, TwinObject, TwinWarning
 
 __all__ = [
@@ -47,6 +53,11 @@ REFLECTOR_CLASS = MappingProxyType(
 
 #: The UE is the object with a point within this horizontal distance of the GPS fix [m].
 UE_MATCH_RADIUS_M = 3.0
+
+#: A candidate whose points near the fix are this much closer to the camera than the fix is an
+#: occluder in front of the UE, not the UE [m] (a car's visible surfaces lie within about 2 m of
+#: its roof antenna).
+UE_OCCLUSION_M = 2.5
 
 
 def object_points(perception: PerceptionResult, camera: Camera) -> dict[int, NDArray]:
@@ -80,22 +91,43 @@ def point_reflector(points_m: NDArray, class_name: str, bs: BSPose) -> PointRefl
     return PointReflector(pos, float(bs.azimuth_deg(pos[None])[0]), REFLECTANCE_BY_CLASS[key])
 
 
-def identify_ue(points: dict[int, NDArray], ue_xy_m: NDArray) -> tuple[int | None, float]:
+def identify_ue(
+    points: dict[int, NDArray], ue_xyz_m: NDArray, eye_m: NDArray | None = None
+) -> tuple[int | None, float]:
     """The object closest to the GPS fix: smallest horizontal distance from any of its points.
+
+    Parameters
+    ----------
+    points : dict of id -> ndarray, shape (n, 3)
+        Object points, ENU [m].
+    ue_xyz_m : ndarray, shape (3,) or (2,)
+        The UE's GPS fix (antenna), ENU [m].
+    eye_m : ndarray, shape (3,), optional
+        Camera centre. When given, a candidate whose points near the fix are more than
+        :data:`UE_OCCLUSION_M` closer to the camera than the fix is taken as an occluder in
+        front of a hidden UE and rejected.
 
     Returns
     -------
     (instance id or None, distance [m])
-        None when no object lies within :data:`UE_MATCH_RADIUS_M`.
+        None when no (unoccluding) object lies within :data:`UE_MATCH_RADIUS_M`.
     """
+    fix = np.asarray(ue_xyz_m, dtype=np.float64)
     best, best_d = None, np.inf
     for k, p in points.items():
         if len(p) == 0:
             continue
-        d = float(np.min(np.linalg.norm(p[:, :2] - ue_xy_m[:2], axis=1)))
-        if d < best_d:
-            best, best_d = k, d
-    return (best if best_d <= UE_MATCH_RADIUS_M else None), best_d
+        dist = np.linalg.norm(p[:, :2] - fix[:2], axis=1)
+        d = float(dist.min())
+        if d > UE_MATCH_RADIUS_M or d >= best_d:
+            continue
+        if eye_m is not None and fix.size == 3:
+            near = p[dist <= UE_MATCH_RADIUS_M]
+            in_front = np.linalg.norm(fix - eye_m) - np.median(np.linalg.norm(near - eye_m, axis=1))
+            if in_front > UE_OCCLUSION_M:
+                continue
+        best, best_d = k, d
+    return best, best_d
 
 
 def build_twin(
@@ -105,7 +137,7 @@ def build_twin(
     reference_latlon_deg: ArrayLike,
     ue_latlon_deg: ArrayLike,
     ue_antenna_height_m: float,
-    mesh_config: MeshConfig = MeshConfig(),
+    mesh_config: MeshConfig | None = None,
     source: dict | None = None,
 ) -> DigitalTwin:
     """Build the digital twin of one image.
@@ -121,7 +153,8 @@ def build_twin(
         UE GPS fix [deg].
     ue_antenna_height_m : float
         UE antenna height above the ground [m].
-    mesh_config : MeshConfig
+    mesh_config : MeshConfig, optional
+        Meshing parameters (defaults of :class:`MeshConfig`).
     source : dict, optional
         Provenance recorded in the twin (dataset, sample index, perception backend).
 
@@ -131,6 +164,7 @@ def build_twin(
         Its ``info`` holds the time per stage [s], the objects skipped (too few pixels), and
         warnings (no instances; UE not seen).
     """
+    mesh_config = mesh_config or MeshConfig()
     ref = np.asarray(reference_latlon_deg, dtype=np.float64)
     ue_ll = np.asarray(ue_latlon_deg, dtype=np.float64).reshape(-1)
     if ref.shape != (2,) or ue_ll.shape != (2,):
@@ -141,7 +175,7 @@ def build_twin(
     points = object_points(perception, camera)
     ue_xyz = latlon_to_enu(ue_ll[0], ue_ll[1], ref[0], ref[1])
     ue_xyz = np.array([ue_xyz[0], ue_xyz[1], float(ue_antenna_height_m)])
-    ue_id, ue_dist = identify_ue(points, ue_xyz)
+    ue_id, ue_dist = identify_ue(points, ue_xyz, camera.pose.position_m)
     uv, front = camera.project(ue_xyz[None])
     in_view = bool(front[0] and in_image(uv, camera.intrinsics)[0])
     if not in_view:
@@ -149,14 +183,19 @@ def build_twin(
         ue_id = None
     elif ue_id is None:
         notes.append(
-            f"no object within {UE_MATCH_RADIUS_M} m of the UE's GPS fix "
-            f"(nearest {ue_dist:.1f} m): UE not seen"
+            f"no visible object within {UE_MATCH_RADIUS_M} m of the UE's GPS fix: UE not seen "
+            "(occluded or not segmented)"
         )
     timings["reconstruction"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     objects, skipped = [], []
     rng = range_image(perception, camera)
+    if mesh_config.smooth_sigma_px is None:
+        clean = perception.backend == "oracle" or perception.backend == "noisy:clean"
+        mesh_config = dataclasses.replace(
+            mesh_config, smooth_sigma_px=0.0 if clean else DEFAULT_SMOOTH_SIGMA_PX
+        )
     for inst in perception.instances:
         name = f"{inst.class_name}_{inst.instance_id}"
         pts = points[inst.instance_id]

@@ -59,6 +59,9 @@ CLASS_TRIANGLE_BUDGET = MappingProxyType(
     {"building": 400, "tree": 1500, "pole": 200, "sign": 100, "person": 300}
 )
 
+#: Smoothing of estimated (noisy) depth [px] (notes §1.5: sigma about 2 px before decimation).
+DEFAULT_SMOOTH_SIGMA_PX = 1.5
+
 #: The depth grid is subsampled so that it has at most this many times the triangle budget.
 GRID_OVERSAMPLING = 4.0
 
@@ -78,8 +81,13 @@ class MeshConfig:
         Drop a triangle whose vertex ranges differ by more than this fraction.
     min_component_share : float
         Drop connected components with fewer faces than this share of the largest.
-    smooth_sigma_px : float
+    smooth_sigma_px : float or None
         Gaussian smoothing of log-range over the surviving pixels [px]; 0 disables smoothing.
+        None (default) chooses by the depth's origin in
+        :func:`meshtwin.reconstruct.build.build_twin`: 0 for noise-free oracle depth
+        (smoothing a clean depth map only bends planes: the median facade normal error of the
+        test scenario's buildings rose from 0.0 to 1.6-8 deg with 1.5 px), and
+        :data:`DEFAULT_SMOOTH_SIGMA_PX` for estimated depth (noisy, onnx).
     triangle_budget : int
         Decimation target for classes not in :data:`CLASS_TRIANGLE_BUDGET`.
     solid : bool
@@ -94,7 +102,7 @@ class MeshConfig:
     method: str = "grid"
     rel_jump: float = 0.07
     min_component_share: float = 0.05
-    smooth_sigma_px: float = 1.5
+    smooth_sigma_px: float | None = None
     triangle_budget: int = 1500
     solid: bool = False
     thin_width_px: float = 6.0
@@ -401,8 +409,9 @@ def mesh_object(
     v, f, used = grid_triangulate(
         pts_s, sub_s, np.nan_to_num(rng_s), eye, jump, config.min_component_share
     )
-    if config.smooth_sigma_px > 0 and used.sum() >= 4:
-        smooth = _smooth_log_range(np.nan_to_num(rng_s), used, config.smooth_sigma_px / stride)
+    sigma = DEFAULT_SMOOTH_SIGMA_PX if config.smooth_sigma_px is None else config.smooth_sigma_px
+    if sigma > 0 and used.sum() >= 4:
+        smooth = _smooth_log_range(np.nan_to_num(rng_s), used, sigma / stride)
         pts2 = eye + rays_s * np.nan_to_num(smooth)[..., None]
         v, f, _ = grid_triangulate(
             pts2, used, np.nan_to_num(smooth), eye, jump, config.min_component_share

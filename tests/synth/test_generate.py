@@ -87,8 +87,14 @@ def test_sample_is_a_pure_function_of_its_index(tiny_file):
     warm = [gen.simulate_sample(s, i) for i in (0, 2)]
     gen._CONTEXTS.clear()
     fresh = gen.simulate_sample(s, 2)
-    np.testing.assert_allclose(fresh.noiseless_powers_mw, warm[1].noiseless_powers_mw, rtol=1e-3)
-    np.testing.assert_allclose(fresh.powers_mw, warm[1].powers_mw, rtol=1e-3)
+    # moving objects in a warm scene and building it afresh differ only by float32 rounding of
+    # the vertices, which shifts a few diffuse rays: within 0.1 % of the strongest beam
+    peak = warm[1].noiseless_powers_mw.max()
+    np.testing.assert_allclose(
+        fresh.noiseless_powers_mw, warm[1].noiseless_powers_mw, atol=1e-3 * peak
+    )
+    np.testing.assert_allclose(fresh.powers_mw, warm[1].powers_mw, atol=1e-3 * peak)
+    assert np.argmax(fresh.powers_mw) == np.argmax(warm[1].powers_mw)
     np.testing.assert_array_equal(fresh.render.instance_id, warm[1].render.instance_id)
 
 

@@ -41,7 +41,7 @@ def test_ue_crosses_the_view_at_the_sample_rate():
     np.testing.assert_allclose(steps, 8.0 / s.ue.sample_rate_hz, rtol=1e-9)  # 8 m/s at 10 Hz
     az = bs.azimuth_deg(ue)
     assert np.max(np.abs(az)) <= s.ue.max_azimuth_deg + 1e-6
-    assert np.ptp(az) > 100.0  # crosses most of the view
+    assert np.ptp(az) > 1.9 * s.ue.max_azimuth_deg  # crosses the view
     assert np.all(np.diff(np.sign(np.diff(az))) == 0)  # monotonic
 
 

@@ -1,0 +1,204 @@
+"""Twin creation on synthetic samples (oracle perception) and on hand-made cases."""
+
+import json
+import warnings
+
+import numpy as np
+import pytest
+
+from meshtwin.camera import BSPose, Camera, CameraIntrinsics
+from meshtwin.constants import REFLECTANCE_BY_CLASS
+from meshtwin.geo import enu_to_latlon
+from meshtwin.perception.base import Instance, PerceptionResult
+from meshtwin.perception.oracle import oracle_perception
+from meshtwin.reconstruct.build import build_twin, identify_ue, point_reflector
+from meshtwin.reconstruct.meshing import MeshConfig
+from meshtwin.twin import TwinWarning
+
+
+def _twin(ds, row, config=None, perception=None):
+    per = perception or oracle_perception(ds.sidecar_paths[row], (135, 240))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TwinWarning)
+        return build_twin(
+            per,
+            ds.site.camera,
+            ds.site.bs,
+            ds.site.bs_latlon_deg,
+            ds.ue_latlon_deg[row, 0],
+            ds.site.ue_antenna_height_m,
+            config,
+        )
+
+
+def _build_with_warnings(*args):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", TwinWarning)
+        twin = build_twin(*args)
+    assert all(issubclass(w.category, TwinWarning) for w in caught)
+    return twin, " | ".join(str(w.message) for w in caught)
+
+
+def _truth(ds, row):
+    meta = json.loads((ds.sidecar_paths[row] / "sample.json").read_text())
+    return {o["instance_id"]: o for o in meta["objects"]}, meta
+
+
+def test_object_centroids_lie_on_the_true_objects(tiny_ds):
+    for row in range(len(tiny_ds)):
+        twin = _twin(tiny_ds, row)
+        truth, _ = _truth(tiny_ds, row)
+        assert twin.objects
+        for o in twin.objects:
+            t = truth[o.object_id]
+            assert o.class_name == t["class"]
+            lo = np.min([p["bounds_m"][0] for p in t["parts"]], axis=0) - 0.05
+            hi = np.max([p["bounds_m"][1] for p in t["parts"]], axis=0) + 0.05
+            centroid = o.points_m.mean(axis=0)
+            assert np.all(centroid >= lo) and np.all(centroid <= hi), o.name
+            if o.mesh is not None and o.mesh.method.startswith("grid"):
+                v = o.mesh.vertices_m
+                inside = np.all((v >= lo - 0.3) & (v <= hi + 0.3), axis=1)
+                assert inside.mean() > 0.98, o.name
+
+
+def test_building_facade_normals_match_the_box(tiny_ds):
+    twin = _twin(tiny_ds, 0)
+    bs = twin.bs
+    toward_bs = -bs.rotation[:, 0]  # facades face the BS: normal along -boresight (ENU)
+    checked = 0
+    for o in twin.objects:
+        if o.class_name != "building" or o.mesh is None:
+            continue
+        v, f = o.mesh.vertices_m, o.mesh.faces
+        n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+        area = np.linalg.norm(n, axis=1)
+        n = n / area[:, None]
+        front = n @ toward_bs > np.cos(np.radians(30))
+        if area[front].sum() < 0.5 * area.sum():
+            continue
+        mean = (n[front] * area[front, None]).sum(axis=0)
+        angle = np.degrees(np.arccos(np.clip(mean @ toward_bs / np.linalg.norm(mean), -1, 1)))
+        assert angle < 3.0, (o.name, angle)
+        within5 = np.degrees(np.arccos(np.clip(n @ toward_bs, -1, 1))) < 5.0
+        assert area[within5].sum() > 0.8 * area[front].sum(), o.name
+        checked += 1
+    assert checked >= 1
+
+
+def test_ue_is_flagged_and_not_a_reflector(tiny_ds):
+    for row in range(len(tiny_ds)):
+        twin = _twin(tiny_ds, row)
+        truth, _ = _truth(tiny_ds, row)
+        true_ue = next(k for k, o in truth.items() if o["is_ue"])
+        assert truth[true_ue]["pixels"] > 50  # the tiny scenario keeps the UE in view
+        assert twin.ue_seen and twin.ue_object_id == true_ue
+        ue = next(o for o in twin.objects if o.is_ue)
+        assert ue.reflector is None
+        assert all(not m.is_ue for m in twin.radio_objects())
+
+
+def _hand_made():
+    """A 40x20 camera looking north at two flat patches: a car and a tree at known depths."""
+    k = CameraIntrinsics.from_fov(40, 20, 90.0)
+    bs = BSPose([0.0, 0.0, 3.0], heading_deg=0.0)
+    cam = Camera.on_bs(bs, k)
+    depth = np.full((20, 40), np.inf, dtype=np.float32)
+    inst = np.zeros((20, 40), dtype=np.int32)
+    depth[8:14, 5:12], inst[8:14, 5:12] = 10.0, 1
+    depth[4:12, 25:33], inst[4:12, 25:33] = 20.0, 2
+    depth[15:, :] = 30.0  # unsegmented (ground) pixels: no instance
+    per = PerceptionResult(
+        depth,
+        inst,
+        (Instance(1, "car", 0.9, (5, 8, 12, 14)), Instance(2, "tree", 0.8, (25, 4, 33, 12))),
+    )
+    return per, cam, bs
+
+
+def test_point_reflectors_follow_the_paper():
+    per, cam, bs = _hand_made()
+    pts = cam.depth_to_world(per.depth_m)
+    for k, cls in ((1, "car"), (2, "tree")):
+        p = pts[per.instance_id == k]
+        r = point_reflector(p, cls, bs)
+        np.testing.assert_allclose(r.position_m, p.mean(axis=0))
+        assert r.reflectance == REFLECTANCE_BY_CLASS[cls]
+        x, y = bs.world_to_bs(r.position_m[None])[0, :2]
+        assert r.azimuth_deg == pytest.approx(np.degrees(np.arctan2(y, x)))
+    assert point_reflector(pts[per.instance_id == 1], "building", bs) is None
+    assert point_reflector(pts[per.instance_id == 1], "van", bs).reflectance == 1.0
+    # the left patch (u < cx) has positive azimuth
+    assert point_reflector(pts[per.instance_id == 1], "car", bs).azimuth_deg > 0
+
+
+def test_ue_identification_and_gps_outside_the_view():
+    per, cam, bs = _hand_made()
+    pts = {1: cam.depth_to_world(per.depth_m)[per.instance_id == 1]}
+    car_xy = pts[1][:, :2].mean(axis=0)
+    assert identify_ue(pts, car_xy)[0] == 1
+    assert identify_ue(pts, car_xy + [10.0, 0.0])[0] is None
+    # a fix 2 m behind the patch (seen from the camera) is still the car; 6 m behind, the patch
+    # is an occluder in front of a hidden UE
+    eye = cam.pose.position_m
+    ahead = np.append(car_xy, 1.6) - eye
+    ahead[2] = 0.0
+    ahead /= np.linalg.norm(ahead)
+    fix = np.append(car_xy, 1.6)
+    assert identify_ue(pts, fix + 2.0 * ahead, eye)[0] == 1
+    assert identify_ue(pts, fix + 2.9 * ahead, None)[0] == 1
+    pts_far = {1: pts[1] - 4.0 * ahead}  # move the patch 4 m towards the camera
+    assert identify_ue(pts_far, fix - 1.0 * ahead, eye)[0] is None
+    ref = (33.4, -111.9)
+    behind = enu_to_latlon(np.array([0.0, -15.0]), *ref)  # south of a north-facing camera
+    twin, msg = _build_with_warnings(per, cam, bs, ref, [behind[0], behind[1]], 1.6)
+    assert "outside the camera's view" in msg
+    assert not twin.ue_seen and twin.ue_object_id is None
+    assert len(twin.objects) == 2 and all(not o.is_ue for o in twin.objects)
+
+
+def test_no_instances_gives_a_ground_only_twin():
+    per, cam, bs = _hand_made()
+    empty = PerceptionResult(per.depth_m, np.zeros_like(per.instance_id), ())
+    twin, msg = _build_with_warnings(empty, cam, bs, (33.4, -111.9), (33.4001, -111.9), 1.6)
+    assert "only the ground" in msg
+    assert twin.objects == () and len(twin.radio_objects()) == 1
+    assert twin.radio_objects()[0].name == "ground"
+
+
+def test_masks_too_small_to_mesh_are_skipped_and_counted():
+    per, cam, bs = _hand_made()
+    inst = per.instance_id.copy()
+    inst[inst == 1] = 0
+    inst[8, 5] = 1  # a single pixel left of the car
+    tiny = PerceptionResult(per.depth_m, inst, per.instances)
+    twin, msg = _build_with_warnings(tiny, cam, bs, (33.4, -111.9), (33.4001, -111.9), 1.6)
+    assert "1 object(s) too small to mesh: car_1" in msg
+    assert twin.summary()["skipped_meshes"] == 1
+    assert next(o for o in twin.objects if o.object_id == 1).mesh is None
+    assert next(o for o in twin.objects if o.object_id == 2).mesh is not None
+
+
+def test_wrongly_sized_perception_is_rejected():
+    per, cam, bs = _hand_made()
+    small = Camera(CameraIntrinsics.from_fov(20, 10, 90.0), cam.pose)
+    with pytest.raises(ValueError, match="40x20 px but the camera is 20x10 px"):
+        build_twin(per, small, bs, (33.4, -111.9), (33.4001, -111.9), 1.6)
+
+
+@pytest.mark.parametrize("config", [MeshConfig(solid=True), MeshConfig(method="box")])
+def test_solids_and_boxes_are_closed(tiny_ds, config):
+    import trimesh
+
+    twin = _twin(tiny_ds, 1, config)
+    methods = {o.mesh.method for o in twin.objects if o.mesh is not None}
+    assert methods <= {"grid+solid", "cylinder", "box", "grid"}
+    closed = 0
+    for o in twin.objects:
+        if o.mesh is None:
+            continue
+        m = trimesh.Trimesh(o.mesh.vertices_m, o.mesh.faces, process=False)
+        assert m.is_winding_consistent, o.name
+        if o.mesh.method in ("grid+solid", "box", "cylinder"):
+            closed += m.is_watertight
+    assert closed >= 0.8 * sum(o.mesh is not None for o in twin.objects)

@@ -1,0 +1,109 @@
+"""``meshtwin build``: a dataset sample end to end, the noisy ladder, and bad input."""
+
+import json
+import warnings
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from meshtwin.cli import main
+from meshtwin.perception.noisy import noisy_perception
+from meshtwin.reconstruct.build import build_twin
+from meshtwin.twin import TwinWarning
+
+
+def test_build_a_sample(tiny_dataset, tmp_path, capsys):
+    out = tmp_path / "twin"
+    assert main(["build", str(tiny_dataset), "--index", "2", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "objects (" in text and "triangles" in text and "time per stage" in text
+    d = json.loads((out / "twin.json").read_text())
+    assert d["info"]["source"]["index"] == 2 and d["info"]["perception"] == "oracle"
+    for f in ("twin.glb", "points.npz", "sionna/scene.xml", "meshes/ground.ply"):
+        assert (out / f).is_file()
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--index", "99"], "no sample with index 99"),
+        ([], "needs --index"),
+        (["--perception", "noisy", "--noise", "extreme", "--index", "1"], "extreme"),
+    ],
+)
+def test_bad_dataset_arguments(tiny_dataset, tmp_path, capsys, argv, message):
+    assert main(["build", str(tiny_dataset), *argv, "--out", str(tmp_path / "o")]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_bad_photo_arguments(tiny_dataset, tmp_path, capsys):
+    site = str(tiny_dataset / "site.json")
+    wrong = tmp_path / "small.png"
+    Image.fromarray(np.zeros((10, 20, 3), np.uint8)).save(wrong)
+    junk = tmp_path / "junk.jpg"
+    junk.write_bytes(b"not an image")
+    cases = [
+        (["--image", str(wrong), "--ue-gps", "33.4,-111.9", "--site", site], "is 20x10 px"),
+        (["--image", str(junk), "--ue-gps", "33.4,-111.9", "--site", site], "cannot be read"),
+        (["--image", str(wrong), "--site", site], "--ue-gps"),
+        (
+            [
+                "--image",
+                str(wrong),
+                "--ue-gps",
+                "33.4,-111.9",
+                "--site",
+                site,
+                "--perception",
+                "oracle",
+            ],
+            "needs the ground-truth sidecars",
+        ),
+    ]
+    for argv, message in cases:
+        assert main(["build", *argv, "--out", str(tmp_path / "o")]) == 2, argv
+        assert message in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["build", "--image", str(wrong), "--ue-gps", "north", "--out", "x"])
+    assert "expected LAT,LON" in capsys.readouterr().err
+
+
+def _centroid_error(ds, row, preset, seed):
+    truth = json.loads((ds.sidecar_paths[row] / "sample.json").read_text())
+    by_id = {o["instance_id"]: o for o in truth["objects"]}
+    per = noisy_perception(ds.sidecar_paths[row], preset, seed, (135, 240))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TwinWarning)
+        twin = build_twin(
+            per, ds.site.camera, ds.site.bs, ds.site.bs_latlon_deg, ds.ue_latlon_deg[row, 0], 1.6
+        )
+    clean = {o["instance_id"]: o for o in truth["objects"]}
+    errors = []
+    for o in twin.objects:
+        t = by_id.get(o.object_id) or clean.get(o.object_id)
+        if t is None or len(o.points_m) == 0:
+            errors.append(5.0)  # spurious: counts as a large miss
+            continue
+        lo = np.min([p["bounds_m"][0] for p in t["parts"]], axis=0)
+        hi = np.max([p["bounds_m"][1] for p in t["parts"]], axis=0)
+        c = o.points_m.mean(axis=0)
+        errors.append(float(np.linalg.norm(np.maximum(lo - c, 0) + np.maximum(c - hi, 0))))
+    missed = sum(
+        1
+        for k, t in by_id.items()
+        if t["pixels"] > 0
+        and t["class"] != "ground"
+        and k not in {o.object_id for o in twin.objects}
+    )
+    return float(np.mean(errors + [5.0] * missed))
+
+
+def test_noise_presets_degrade_centroids_in_order(tiny_ds):
+    err = {
+        p: np.mean([_centroid_error(tiny_ds, r, p, s) for r in range(3) for s in range(3)])
+        for p in ("clean", "mild", "harsh")
+    }
+    assert err["clean"] < 1e-6
+    assert err["clean"] < err["mild"] < err["harsh"], err
