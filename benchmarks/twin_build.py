@@ -1,0 +1,89 @@
+"""Benchmark: twin creation from one 960x540 image with oracle perception.
+
+Generates a few samples of a scenario with ``meshtwin synth`` in a subprocess (so this process
+never loads Sionna), then builds the twin of each sample several times and prints the time per
+stage (median over repeats after one warm-up; the first, cold build includes importing open3d),
+the objects and triangles, and this process's peak resident memory.
+
+    .venv/bin/python benchmarks/twin_build.py scenes/synth32.json --samples 3 --repeats 5
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+
+def _peak_rss_gib() -> float:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 2**20
+    return float("nan")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("scenario", type=Path)
+    parser.add_argument("--samples", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--solid", action="store_true", help="closed solids instead of surfaces")
+    args = parser.parse_args()
+
+    with tempfile.TemporaryDirectory() as tmp:
+        data = Path(tmp) / "data"
+        subprocess.run(
+            [sys.executable, "-m", "meshtwin", "synth", str(args.scenario), "--out", str(data),
+             "--samples", str(args.samples), "--workers", "1"],
+            check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        )  # fmt: skip
+        import numpy as np
+
+        from meshtwin.data import read_scenario
+        from meshtwin.perception.oracle import oracle_perception
+        from meshtwin.reconstruct.build import build_twin
+        from meshtwin.reconstruct.meshing import MeshConfig
+        from meshtwin.twin import TwinWarning
+
+        ds = read_scenario(data)
+        site = ds.site
+        shape = (site.camera.intrinsics.height_px, site.camera.intrinsics.width_px)
+        config = MeshConfig(solid=args.solid)
+        print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
+              f"{platform.python_version()}; image {shape[1]}x{shape[0]}, oracle perception")  # fmt: skip
+        cold = None
+        for row in range(len(ds)):
+            rows = []
+            for rep in range(args.repeats + 1):
+                t0 = time.perf_counter()
+                per = oracle_perception(ds.sidecar_paths[row], shape)
+                t1 = time.perf_counter()
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", TwinWarning)
+                    twin = build_twin(per, site.camera, site.bs, site.bs_latlon_deg,
+                                      ds.ue_latlon_deg[row, 0], site.ue_antenna_height_m, config)  # fmt: skip
+                t2 = time.perf_counter()
+                twin.save(Path(tmp) / "twin")
+                t3 = time.perf_counter()
+                tim = twin.info["timings_s"]
+                rows.append([t1 - t0, tim["reconstruction"], tim["meshing"], t3 - t2, t2 - t0])
+                if cold is None:
+                    cold = t2 - t0
+            med = np.median(np.array(rows[1:]), axis=0)
+            s = twin.summary()
+            print(f"sample {int(ds.index[row])}: {s['objects']} objects, {s['triangles']} "
+                  f"triangles; perception {med[0]:.3f} s, reconstruction {med[1]:.3f} s, "
+                  f"meshing {med[2]:.3f} s -> twin in {med[4]:.2f} s; exports {med[3]:.3f} s")  # fmt: skip
+        print(f"first (cold) build incl. importing open3d: {cold:.2f} s; "
+              f"peak memory {_peak_rss_gib():.2f} GiB")
+
+
+if __name__ == "__main__":
+    main()
