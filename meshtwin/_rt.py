@@ -35,6 +35,7 @@ __all__ = [
     "move_objects",
     "ray_cast",
     "read_xml_shapes",
+    "set_class_materials",
     "trace",
 ]
 
@@ -99,6 +100,8 @@ class TracedPaths:
         Interaction bit flags per bounce (:data:`SPECULAR`, :data:`DIFFUSE`, ...), 0 after the end.
     objects : ndarray, shape (num_paths, max_depth), int
         Index into the scene's object list of the object hit at each bounce, -1 for none.
+    coefficients : ndarray, shape (num_antennas, num_paths), complex, optional
+        Per-element, per-path coefficients (``channel`` is their sum over paths).
     """
 
     channel: NDArray
@@ -108,6 +111,7 @@ class TracedPaths:
     delay_s: NDArray
     interactions: NDArray
     objects: NDArray
+    coefficients: NDArray | None = None
 
     @property
     def is_los(self) -> NDArray:
@@ -164,6 +168,7 @@ def build_rt_scene(
     frequency_hz: float = CARRIER_FREQUENCY_HZ,
     num_antennas: int = NUM_ANTENNAS,
     spacing_wavelengths: float = ELEMENT_SPACING_WAVELENGTHS,
+    materials=None,
 ) -> RTScene:
     """Build a Sionna RT scene (one Sionna object per mesh object, materials from the table).
 
@@ -175,6 +180,9 @@ def build_rt_scene(
         Carrier [Hz].
     num_antennas, spacing_wavelengths : int, float
         The BS's ULA.
+    materials : mapping of name -> RadioMaterialSpec, optional
+        Material table the objects' ``material`` names refer to (default
+        :data:`meshtwin.materials.MATERIALS`).
     """
     names = [o.name for o in objects]
     if len(set(names)) != len(names):
@@ -185,11 +193,12 @@ def build_rt_scene(
 
     scene = rt.Scene()
     scene.frequency = float(frequency_hz)
-    materials = {}
+    table = MATERIALS if materials is None else materials
+    created = {}
     for o in objects:
-        if o.material not in materials:
-            spec = MATERIALS[o.material]
-            materials[o.material] = rt.RadioMaterial(
+        if o.material not in created:
+            spec = table[o.material]
+            created[o.material] = rt.RadioMaterial(
                 f"mat-{spec.name}",
                 thickness=spec.thickness_m,
                 relative_permittivity=spec.relative_permittivity,
@@ -201,7 +210,7 @@ def build_rt_scene(
         scene.edit(
             add=[
                 rt.SceneObject(
-                    mi_mesh=_mi_mesh(mi, o), name=o.name, radio_material=materials[o.material]
+                    mi_mesh=_mi_mesh(mi, o), name=o.name, radio_material=created[o.material]
                 )
                 for o in objects
             ]
@@ -280,6 +289,15 @@ def trace(
     depth = int(config.max_depth)
     inter = paths.interactions.numpy().reshape(max(depth, 1), -1)[:, valid].T.astype(np.int64)
     objs = paths.objects.numpy().reshape(max(depth, 1), -1)[:, valid].T.astype(np.int64)
+    keep = _unique_specular(tau, phi, theta, inter, np.abs(coeff[0]) ** 2)
+    coeff, tau, phi, theta, inter, objs = (
+        coeff[:, keep],
+        tau[keep],
+        phi[keep],
+        theta[keep],
+        inter[keep],
+        objs[keep],
+    )
     obj_index = rts.object_index(objs)
     obj_index[inter == INTERACTION_NONE] = -1
     if depth == 0:
@@ -294,7 +312,44 @@ def trace(
         delay_s=tau,
         interactions=inter,
         objects=obj_index,
+        coefficients=coeff,
     )
+
+
+#: Specular paths closer than this in delay [s] and angle [deg] are one physical path.
+DUPLICATE_DELAY_S = 1e-11
+DUPLICATE_ANGLE_DEG = 0.05
+
+
+def _unique_specular(tau, phi_deg, theta_deg, interactions, power) -> NDArray:
+    """Indices of the paths to keep: one per physical specular path.
+
+    A planar surface tessellated into nearly coplanar triangles (a reconstructed facade) can make
+    the solver find the same specular reflection through several adjacent triangles; summing
+    those copies coherently would multiply the path's power by their number squared. Paths made
+    only of specular reflections (and the line of sight) whose delay, arrival azimuth and zenith
+    agree within :data:`DUPLICATE_DELAY_S` / :data:`DUPLICATE_ANGLE_DEG` are merged into the
+    strongest copy. Diffuse and diffracted paths are distinct samples and are all kept.
+    """
+    n = tau.size
+    if n == 0:
+        return np.arange(0)
+    specular = np.all((interactions == INTERACTION_NONE) | (interactions == SPECULAR), axis=1)
+    keep = np.ones(n, dtype=bool)
+    idx = np.nonzero(specular)[0]
+    if idx.size > 1:
+        key = np.stack(
+            [np.round(tau[idx] / DUPLICATE_DELAY_S), np.round(phi_deg[idx] / DUPLICATE_ANGLE_DEG),
+             np.round(theta_deg[idx] / DUPLICATE_ANGLE_DEG)], axis=1
+        )  # fmt: skip
+        sig = np.concatenate([key, interactions[idx]], axis=1)
+        order = np.lexsort((-power[idx],) + tuple(sig.T[::-1]))
+        sig_sorted = sig[order]
+        first = np.ones(idx.size, dtype=bool)
+        first[1:] = np.any(sig_sorted[1:] != sig_sorted[:-1], axis=1)
+        drop = idx[order[~first]]
+        keep[drop] = False
+    return np.nonzero(keep)[0]
 
 
 def ray_cast(rts: RTScene, origins_m: ArrayLike, directions: ArrayLike):
@@ -390,3 +445,24 @@ def move_objects(rts: RTScene, bbox_centres_m: dict[str, NDArray]) -> None:
 
     for name, centre in bbox_centres_m.items():
         rts.scene.get(name).position = _point(mi, centre)
+
+
+def set_class_materials(rts: RTScene, objects: Sequence[MeshObject], specs: dict) -> None:
+    """Give every object of a class the material ``specs[class]`` (a RadioMaterialSpec);
+    classes not in ``specs`` keep theirs. One Sionna material is made per class."""
+    rt = import_sionna_rt()
+    made = {}
+    for o in objects:
+        spec = specs.get(o.class_name)
+        if spec is None:
+            continue
+        if o.class_name not in made:
+            made[o.class_name] = rt.RadioMaterial(
+                f"class-{o.class_name}",
+                thickness=spec.thickness_m,
+                relative_permittivity=spec.relative_permittivity,
+                conductivity=spec.conductivity_s_per_m,
+                scattering_coefficient=spec.scattering_coefficient,
+                xpd_coefficient=spec.xpd_coefficient,
+            )
+        rts.scene.get(o.name).radio_material = made[o.class_name]

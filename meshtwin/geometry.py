@@ -16,7 +16,16 @@ from numpy.typing import ArrayLike, NDArray
 from meshtwin.classes import CLASS_IDS
 from meshtwin.materials import MATERIALS
 
-__all__ = ["MeshObject", "box", "check_mesh", "cylinder", "icosphere", "quad", "transform"]
+__all__ = [
+    "MeshObject",
+    "box",
+    "check_mesh",
+    "cylinder",
+    "icosphere",
+    "point_in_mesh",
+    "quad",
+    "transform",
+]
 
 
 def check_mesh(vertices: NDArray, faces: NDArray, name: str) -> None:
@@ -163,3 +172,30 @@ def quad(corners_m: ArrayLike):
     if v.shape != (4, 3):
         raise ValueError(f"quad(corners_m): expected shape (4, 3), got {v.shape}")
     return v, np.array([[0, 1, 2], [0, 2, 3]], dtype=np.int64)
+
+
+def point_in_mesh(point_m: ArrayLike, vertices_m: NDArray, faces: NDArray) -> bool:
+    """Whether a point lies inside a closed (watertight) mesh, by ray-crossing parity.
+
+    Open meshes (surfaces) contain nothing and return False. Parameters: point (3,) [m],
+    vertices (n, 3) [m], faces (m, 3).
+    """
+    v = np.asarray(vertices_m, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    if not trimesh.Trimesh(v, f, process=False).is_watertight:
+        return False
+    p = np.asarray(point_m, dtype=np.float64)
+    d = np.array([0.5773, 0.5774, 0.5772])  # an oblique direction: avoids edges of boxes
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    e1, e2 = b - a, c - a
+    pv = np.cross(d, e2)
+    det = np.sum(e1 * pv, axis=1)
+    ok = np.abs(det) > 1e-12
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    t_vec = p - a
+    u = np.sum(t_vec * pv, axis=1) * inv
+    q = np.cross(t_vec, e1)
+    w = (d @ q.T) * inv
+    t = np.sum(e2 * q, axis=1) * inv
+    hits = ok & (u >= 0) & (w >= 0) & (u + w <= 1) & (t > 1e-9)
+    return bool(np.count_nonzero(hits) % 2 == 1)

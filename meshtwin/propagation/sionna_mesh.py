@@ -1,0 +1,138 @@
+"""Sionna RT on the mesh twin: the twin's meshes, materials and ground as a radio scene.
+
+The UE transmits from its GPS position (antenna height from the site file); the BS receives with
+its 16-element array at its pose (:mod:`meshtwin._rt`). Beam powers are |w_k^H h|^2 of the
+coherent per-element channel; the profile is the path powers at their exact arrival azimuths
+convolved with the receiver response s(alpha) (:func:`meshtwin.propagation.base.profile_from_paths`),
+so that both simulators feed Eq. 2 and the adaptation alike. A :class:`MeshSimulator` builds the
+scene once and reuses it for every UE position.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from meshtwin import _rt
+from meshtwin.beams.codebook import Codebook
+from meshtwin.geometry import point_in_mesh
+from meshtwin.propagation.base import SimulationResult, profile_from_paths
+
+__all__ = ["MeshConfig", "MeshSimulator", "UEInsideMeshError"]
+
+
+class UEInsideMeshError(ValueError):
+    """The UE antenna lies inside a closed mesh of the twin (no path could leave it)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class MeshConfig:
+    """Propagation mechanisms of the mesh mode.
+
+    Attributes
+    ----------
+    max_depth : int
+        Interactions per path (default 2).
+    samples_per_src : int
+        Rays shot from the UE.
+    diffuse, diffraction, refraction : bool
+    seed : int
+    """
+
+    max_depth: int = 2
+    samples_per_src: int = 200_000
+    diffuse: bool = True
+    diffraction: bool = True
+    refraction: bool = False
+    seed: int = 1
+
+
+def _kind(flags) -> str:
+    letters = {_rt.SPECULAR: "R", _rt.DIFFUSE: "S", _rt.REFRACTION: "T", _rt.DIFFRACTION: "D"}
+    s = "".join(letters.get(int(f), "?") for f in flags if f != _rt.INTERACTION_NONE)
+    return s or "LoS"
+
+
+class MeshSimulator:
+    """Sionna RT simulation of one twin, reusing the scene across UE positions.
+
+    Parameters
+    ----------
+    twin : DigitalTwin
+    l2, l1 : Codebook
+        Codebooks with weights (beam powers |w^H h|^2).
+    config : MeshConfig
+    class_materials : dict of class -> RadioMaterialSpec, optional
+        Per-class materials replacing the twin's (e.g. from material calibration).
+    class_gain_db : dict of class -> float, optional
+        Gain [dB] applied to every path per bounce on an object of the class.
+    """
+
+    def __init__(
+        self,
+        twin,
+        l2: Codebook,
+        l1: Codebook,
+        config: MeshConfig | None = None,
+        class_materials: dict | None = None,
+        class_gain_db: dict | None = None,
+    ):
+        if l2.weights is None or l1.weights is None:
+            raise ValueError("the mesh mode needs codebooks with weights (not only patterns)")
+        self.twin = twin
+        self.l2, self.l1 = l2, l1
+        self.config = config or MeshConfig()
+        self.objects = twin.radio_objects()
+        self.rts = _rt.build_rt_scene(self.objects, num_antennas=l2.weights.shape[1])
+        if class_materials:
+            _rt.set_class_materials(self.rts, self.objects, class_materials)
+        gains = class_gain_db or {}
+        self.object_gain = np.array(
+            [10 ** (gains.get(o.class_name, 0.0) / 20) for o in self.objects] + [1.0]
+        )
+
+    def check_ue(self, ue_position_m: ArrayLike) -> None:
+        """Raise :class:`UEInsideMeshError` if the UE antenna is inside a closed mesh."""
+        p = np.asarray(ue_position_m, dtype=np.float64)
+        for o in self.objects:
+            lo, hi = o.bounds_m
+            if np.all(p >= lo) and np.all(p <= hi) and point_in_mesh(p, o.vertices_m, o.faces):
+                raise UEInsideMeshError(
+                    f"the UE antenna at {np.round(p, 2).tolist()} m lies inside the mesh of "
+                    f"{o.name!r}; check the UE's GPS fix and antenna height, or rebuild the twin "
+                    "without closed solids (--solid off)"
+                )
+
+    def simulate(self, ue_position_m: ArrayLike | None = None) -> SimulationResult:
+        """Trace UE -> BS for one UE position (ENU [m], default the twin's)."""
+        ue = self.twin.ue_position_m if ue_position_m is None else np.asarray(ue_position_m, float)
+        self.check_ue(ue)
+        c = self.config
+        paths = _rt.trace(
+            self.rts, ue, self.twin.bs.position_m, self.twin.bs.heading_deg,
+            _rt.TraceConfig(max_depth=c.max_depth, samples_per_src=c.samples_per_src,
+                            diffuse=c.diffuse, diffraction=c.diffraction,
+                            refraction=c.refraction, seed=c.seed),
+        )  # fmt: skip
+        names = [o.name for o in self.objects]
+        first = [
+            next((names[int(k)] for k in row if k >= 0), "") for row in paths.objects
+        ] if paths.num_paths else []  # fmt: skip
+        # per-path amplitude gain: product over bounces of the gains of the objects hit
+        path_gain = np.prod(self.object_gain[np.where(paths.objects >= 0, paths.objects, -1)],
+                            axis=1) if paths.num_paths else np.ones(0)  # fmt: skip
+        h = (paths.coefficients @ path_gain)[None]
+        power = paths.power * path_gain**2
+        return SimulationResult(
+            profile=profile_from_paths(paths.azimuth_deg, power),
+            l2_powers=self.l2.beam_powers(h)[0],
+            l1_powers=self.l1.beam_powers(h)[0],
+            path_azimuth_deg=paths.azimuth_deg,
+            path_power=power,
+            path_delay_s=paths.delay_s,
+            path_kind=tuple(_kind(f) for f in paths.interactions),
+            path_object=tuple(first),
+            mode="mesh",
+        )
