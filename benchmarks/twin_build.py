@@ -40,10 +40,23 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(tmp) / "data"
         subprocess.run(
-            [sys.executable, "-m", "meshtwin", "synth", str(args.scenario), "--out", str(data),
-             "--samples", str(args.samples), "--workers", "1"],
-            check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-        )  # fmt: skip
+            [
+                sys.executable,
+                "-m",
+                "meshtwin",
+                "synth",
+                str(args.scenario),
+                "--out",
+                str(data),
+                "--samples",
+                str(args.samples),
+                "--workers",
+                "1",
+            ],
+            check=True,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         import numpy as np
 
         from meshtwin.data import read_scenario
@@ -56,19 +69,28 @@ def main() -> None:
         site = ds.site
         shape = (site.camera.intrinsics.height_px, site.camera.intrinsics.width_px)
         config = MeshConfig(solid=args.solid)
-        print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
-              f"{platform.python_version()}; image {shape[1]}x{shape[0]}, oracle perception")  # fmt: skip
+        print(
+            f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
+            f"{platform.python_version()}; image {shape[1]}x{shape[0]}, oracle perception"
+        )
         cold = None
         for row in range(len(ds)):
             rows = []
-            for rep in range(args.repeats + 1):
+            for _ in range(args.repeats + 1):
                 t0 = time.perf_counter()
                 per = oracle_perception(ds.sidecar_paths[row], shape)
                 t1 = time.perf_counter()
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", TwinWarning)
-                    twin = build_twin(per, site.camera, site.bs, site.bs_latlon_deg,
-                                      ds.ue_latlon_deg[row, 0], site.ue_antenna_height_m, config)  # fmt: skip
+                    twin = build_twin(
+                        per,
+                        site.camera,
+                        site.bs,
+                        site.bs_latlon_deg,
+                        ds.ue_latlon_deg[row, 0],
+                        site.ue_antenna_height_m,
+                        config,
+                    )
                 t2 = time.perf_counter()
                 twin.save(Path(tmp) / "twin")
                 t3 = time.perf_counter()
@@ -78,11 +100,15 @@ def main() -> None:
                     cold = t2 - t0
             med = np.median(np.array(rows[1:]), axis=0)
             s = twin.summary()
-            print(f"sample {int(ds.index[row])}: {s['objects']} objects, {s['triangles']} "
-                  f"triangles; perception {med[0]:.3f} s, reconstruction {med[1]:.3f} s, "
-                  f"meshing {med[2]:.3f} s -> twin in {med[4]:.2f} s; exports {med[3]:.3f} s")  # fmt: skip
-        print(f"first (cold) build incl. importing open3d: {cold:.2f} s; "
-              f"peak memory {_peak_rss_gib():.2f} GiB")
+            print(
+                f"sample {int(ds.index[row])}: {s['objects']} objects, {s['triangles']} "
+                f"triangles; perception {med[0]:.3f} s, reconstruction {med[1]:.3f} s, "
+                f"meshing {med[2]:.3f} s -> twin in {med[4]:.2f} s; exports {med[3]:.3f} s"
+            )
+        print(
+            f"first (cold) build incl. importing open3d: {cold:.2f} s; "
+            f"peak memory {_peak_rss_gib():.2f} GiB"
+        )
 
 
 if __name__ == "__main__":

@@ -337,18 +337,18 @@ def _unique_specular(tau, phi_deg, theta_deg, interactions, power) -> NDArray:
     specular = np.all((interactions == INTERACTION_NONE) | (interactions == SPECULAR), axis=1)
     keep = np.ones(n, dtype=bool)
     idx = np.nonzero(specular)[0]
-    if idx.size > 1:
-        key = np.stack(
-            [np.round(tau[idx] / DUPLICATE_DELAY_S), np.round(phi_deg[idx] / DUPLICATE_ANGLE_DEG),
-             np.round(theta_deg[idx] / DUPLICATE_ANGLE_DEG)], axis=1
-        )  # fmt: skip
-        sig = np.concatenate([key, interactions[idx]], axis=1)
-        order = np.lexsort((-power[idx],) + tuple(sig.T[::-1]))
-        sig_sorted = sig[order]
-        first = np.ones(idx.size, dtype=bool)
-        first[1:] = np.any(sig_sorted[1:] != sig_sorted[:-1], axis=1)
-        drop = idx[order[~first]]
-        keep[drop] = False
+    if idx.size > 1:  # few specular paths: compare all pairs, strongest first
+        idx = idx[np.argsort(-power[idx], kind="stable")]
+        close = (
+            (np.abs(tau[idx, None] - tau[None, idx]) <= DUPLICATE_DELAY_S)
+            & (np.abs(phi_deg[idx, None] - phi_deg[None, idx]) <= DUPLICATE_ANGLE_DEG)
+            & (np.abs(theta_deg[idx, None] - theta_deg[None, idx]) <= DUPLICATE_ANGLE_DEG)
+            & np.all(interactions[idx, None, :] == interactions[None, idx, :], axis=2)
+        )
+        for a in range(idx.size):
+            if keep[idx[a]]:
+                dup = np.nonzero(close[a, a + 1 :])[0] + a + 1
+                keep[idx[dup]] = False
     return np.nonzero(keep)[0]
 
 

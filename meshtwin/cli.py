@@ -147,6 +147,18 @@ def _cmd_build(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from meshtwin.simulate_cli import cmd_simulate
+
+    return cmd_simulate(args)
+
+
+def _cmd_adapt(args: argparse.Namespace) -> int:
+    from meshtwin.simulate_cli import cmd_adapt
+
+    return cmd_adapt(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``meshtwin`` command."""
     parser = argparse.ArgumentParser(
@@ -291,6 +303,99 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", required=True, metavar="DIR", help="folder to write the twin to")
     p.set_defaults(func=_cmd_build)
+
+    p = sub.add_parser(
+        "simulate",
+        help="simulate a saved twin: angular profile, L2/L1 beam powers, paths",
+        description=(
+            "Simulate the channel of a saved twin at its UE position, with the paper's point "
+            "reflectors (--mode point) or Sionna RT on the meshes (--mode mesh). Writes "
+            "result.json, result.npz and profile.png into --out."
+        ),
+    )
+    p.add_argument("twin", metavar="TWIN_DIR", help="folder written by meshtwin build")
+    p.add_argument(
+        "--mode",
+        choices=["point", "mesh"],
+        default="point",
+        help="point: the paper's Alg. 1; mesh: Sionna RT on the twin's meshes",
+    )
+    p.add_argument(
+        "--max-depth",
+        type=int,
+        default=2,
+        metavar="D",
+        help="interactions per path in mesh mode (default 2)",
+    )
+    p.add_argument(
+        "--site",
+        metavar="SITE_FILE",
+        help="site file with the codebook (default: the one the twin recorded)",
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="folder for the results")
+    p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser(
+        "adapt",
+        help="fit the linear adaptation M or the radio materials on calibration samples",
+        description=(
+            "Build twins of N calibration samples of a dataset, simulate them, and fit either "
+            "the paper's linear map M (--method linear; SGD as the paper or closed-form ridge) "
+            "between twin and measured profiles, or per-class radio materials and gains through "
+            "Sionna RT's gradients (--method materials, --mode mesh)."
+        ),
+    )
+    p.add_argument("dataset", metavar="DATASET_DIR", help="DeepSense-layout scenario folder")
+    p.add_argument(
+        "--calibration",
+        type=int,
+        default=100,
+        metavar="N",
+        help="number of calibration samples, drawn with --seed (default 100)",
+    )
+    p.add_argument("--mode", choices=["point", "mesh"], default="point", help="simulator")
+    p.add_argument(
+        "--method",
+        choices=["linear", "materials"],
+        default="linear",
+        help="linear map M, or material calibration (mesh mode only)",
+    )
+    p.add_argument(
+        "--solver",
+        choices=["sgd", "ridge"],
+        default="sgd",
+        help="for --method linear: SGD (batch 256, lr 1e-3, as the paper) or ridge",
+    )
+    p.add_argument("--epochs", type=int, default=3000, help="SGD epochs (default 3000)")
+    p.add_argument(
+        "--iterations",
+        type=int,
+        default=30,
+        help="Adam steps of the material calibration (default 30)",
+    )
+    p.add_argument(
+        "--samples-per-src",
+        type=int,
+        default=20000,
+        help="rays per UE in the material calibration (default 20000)",
+    )
+    p.add_argument(
+        "--max-depth",
+        type=int,
+        default=2,
+        metavar="D",
+        help="interactions per path in mesh mode (default 2)",
+    )
+    p.add_argument(
+        "--perception",
+        choices=["oracle", "noisy"],
+        default="oracle",
+        help="perception of the calibration twins (synthetic data)",
+    )
+    p.add_argument("--noise", default="mild", help="noise preset for --perception noisy")
+    p.add_argument("--seed", type=int, default=0, help="seed of the sample draw and the fit")
+    p.add_argument("--out", required=True, metavar="DIR", help="folder for the fit")
+    p.set_defaults(func=_cmd_adapt)
     return parser
 
 

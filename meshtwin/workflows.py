@@ -15,7 +15,14 @@ from PIL import Image, UnidentifiedImageError
 from meshtwin.data.site import Site, load_site
 from meshtwin.perception.base import PerceptionError, PerceptionResult
 
-__all__ = ["BuildError", "BuildInputs", "perceive", "read_image"]
+__all__ = [
+    "BuildError",
+    "BuildInputs",
+    "codebooks_of_twin",
+    "perceive",
+    "read_image",
+    "twin_for_sample",
+]
 
 
 class BuildError(ValueError):
@@ -69,16 +76,25 @@ def read_image(path: str | Path, site: Site) -> NDArray:
 
 
 def _onnx_perception(args, site: Site):
-    from meshtwin.perception.onnx_backend import build_onnx_perception
+    """The ``onnx`` backend from the model files named on the command line."""
+    from meshtwin.perception import onnx_backend as ob
 
-    return build_onnx_perception(
-        camera=site.camera,
-        depth_model=args.depth_model,
-        depth_kind=args.depth_kind,
-        detector=args.detector,
-        segmenter=args.segmenter,
-        semantic=args.semantic,
-    )
+    if not args.depth_model:
+        raise BuildError("--perception onnx needs --depth-model F (an ONNX depth model)")
+    depth = ob.DepthModel(args.depth_model, kind=args.depth_kind)
+    detector = ob.YoloDetector(args.detector) if args.detector else None
+    segmenter = None
+    if args.segmenter:
+        parts = args.segmenter.split(",")
+        if len(parts) != 2:
+            raise BuildError(
+                f"--segmenter expects ENCODER,DECODER (two ONNX files), got {args.segmenter!r}"
+            )
+        if detector is None:
+            raise BuildError("--segmenter is prompted with detections: give --detector too")
+        segmenter = ob.SamSegmenter(parts[0], parts[1])
+    semantic = ob.SemanticModel(args.semantic) if args.semantic else None
+    return ob.OnnxPerception(depth, detector, segmenter, semantic, camera=site.camera)
 
 
 def perceive(args) -> BuildInputs:
@@ -114,7 +130,11 @@ def _perceive_photo(args, t0: float) -> BuildInputs:
     t1 = time.perf_counter()
     perception = _onnx_perception(args, site).run(rgb)
     t2 = time.perf_counter()
-    source = {"image": str(Path(args.image).resolve()), "perception": "onnx"}
+    source = {
+        "image": str(Path(args.image).resolve()),
+        "perception": "onnx",
+        "site": site.to_dict(),
+    }
     return BuildInputs(
         perception,
         site,
@@ -163,6 +183,7 @@ def _perceive_sample(args, t0: float) -> BuildInputs:
         "dataset": str(Path(args.dataset).resolve()),
         "index": int(args.index),
         "perception": backend if backend != "noisy" else f"noisy:{args.noise}",
+        "site": ds.site.to_dict(),
     }
     return BuildInputs(
         perception,
@@ -171,3 +192,60 @@ def _perceive_sample(args, t0: float) -> BuildInputs:
         source,
         {"load": t1 - t0, "perception": t2 - t1},
     )
+
+
+def twin_for_sample(
+    ds, row: int, perception: str = "oracle", noise: str = "mild", seed: int = 0, mesh_config=None
+):
+    """Build the twin of one dataset row (synthetic data: oracle or noisy perception).
+
+    Warnings of the build (UE not seen, skipped meshes) are recorded in ``twin.info`` only.
+    """
+    import warnings
+
+    from meshtwin.reconstruct.build import build_twin
+    from meshtwin.twin import TwinWarning
+
+    site = ds.site
+    shape = (site.camera.intrinsics.height_px, site.camera.intrinsics.width_px)
+    if perception == "oracle":
+        from meshtwin.perception.oracle import oracle_perception
+
+        per = oracle_perception(ds.sidecar_paths[row], shape)
+    elif perception == "noisy":
+        from meshtwin.perception.noisy import noisy_perception
+
+        per = noisy_perception(ds.sidecar_paths[row], noise, seed + int(ds.index[row]), shape)
+    else:
+        raise BuildError(f"perception {perception!r} needs images and models; use oracle or noisy")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TwinWarning)
+        twin = build_twin(
+            per,
+            site.camera,
+            site.bs,
+            site.bs_latlon_deg,
+            np.asarray(ds.ue_latlon_deg[row]).reshape(-1, 2)[-1],
+            site.ue_antenna_height_m,
+            mesh_config,
+            source={
+                "dataset": str(ds.root),
+                "index": int(ds.index[row]),
+                "perception": perception,
+                "site": site.to_dict(),
+            },
+        )
+    return twin
+
+
+def codebooks_of_twin(twin, site_file: str | None = None):
+    """The (L2, L1) codebooks a twin was built for: from its recorded site, or a site file."""
+    from meshtwin.data.site import site_from_dict
+
+    if site_file is not None:
+        site = load_site(site_file)
+    elif "site" in twin.info.get("source", {}):
+        site = site_from_dict(twin.info["source"]["site"], source="twin.json: info.source.site")
+    else:
+        raise BuildError("this twin records no site; give the site file with --site")
+    return site.l2, site.l1

@@ -69,3 +69,11 @@ def tiny_dataset(tiny_file, tmp_path_factory):
     out = tmp_path_factory.mktemp("tiny_out") / "tiny"
     assert main(["synth", str(tiny_file), "--out", str(out), "--workers", "1"]) == 0
     return out
+
+
+@pytest.fixture(scope="session")
+def tiny_ds(tiny_dataset):
+    """The tiny dataset read back with :func:`meshtwin.data.read_scenario`."""
+    from meshtwin.data import read_scenario
+
+    return read_scenario(tiny_dataset)

@@ -77,8 +77,9 @@ class LinearAdaptation:
     def apply(self, profiles: ArrayLike, config: dict | None = None) -> NDArray:
         """Adapt twin profiles (num_samples, 180) (or (180,)); optionally check the config."""
         if config is not None and config != self.config:
-            diff = sorted(k for k in set(config) | set(self.config)
-                          if config.get(k) != self.config.get(k))  # fmt: skip
+            diff = sorted(
+                k for k in set(config) | set(self.config) if config.get(k) != self.config.get(k)
+            )
             raise CalibrationError(
                 f"this adaptation was fitted for another configuration (differs in {diff})"
             )
@@ -90,8 +91,9 @@ class LinearAdaptation:
         with atomic_write(p.with_suffix(".npz"), "wb") as f:
             np.savez(f, matrix=self.matrix, loss_curve=self.loss_curve)
         with atomic_write(p.with_suffix(".json")) as f:
-            json.dump({"method": self.method, "config": self.config, "summary": self.summary},
-                      f, indent=1)  # fmt: skip
+            json.dump(
+                {"method": self.method, "config": self.config, "summary": self.summary}, f, indent=1
+            )
         return p.with_suffix(".npz")
 
     @classmethod
@@ -102,8 +104,13 @@ class LinearAdaptation:
             raise FileNotFoundError(f"{p}: expected {p.with_suffix('.npz')} and .json")
         meta = json.loads(p.with_suffix(".json").read_text(encoding="utf-8"))
         with np.load(p.with_suffix(".npz")) as z:
-            return cls(np.array(z["matrix"]), meta["method"], meta["config"],
-                       np.array(z["loss_curve"]), meta["summary"])  # fmt: skip
+            return cls(
+                np.array(z["matrix"]),
+                meta["method"],
+                meta["config"],
+                np.array(z["loss_curve"]),
+                meta["summary"],
+            )
 
 
 def _check(twin_profiles: ArrayLike, measured_profiles: ArrayLike):
@@ -180,6 +187,10 @@ def fit_linear(
     else:
         raise ValueError(f"method must be 'sgd' or 'ridge', got {method!r}")
     identity_loss = float(np.mean((x - y) ** 2))
-    summary = {"samples": n, "skipped": skipped, "loss_identity": identity_loss,
-               "loss_final": float(losses[-1])}  # fmt: skip
+    summary = {
+        "samples": n,
+        "skipped": skipped,
+        "loss_identity": identity_loss,
+        "loss_final": float(losses[-1]),
+    }
     return LinearAdaptation(m, method, dict(config or {}), losses, summary)

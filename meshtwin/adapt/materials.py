@@ -90,12 +90,13 @@ class MaterialFit:
 
         return {
             "classes": list(self.classes),
-            "fitted": {c: {**spec(self.materials[c]), "gain_db": self.gain_db[c]}
-                       for c in self.classes},
+            "fitted": {
+                c: {**spec(self.materials[c]), "gain_db": self.gain_db[c]} for c in self.classes
+            },
             "initial": {c: spec(self.initial[c]) for c in self.classes},
             "loss_curve_db2": self.loss_curve.tolist(),
             "summary": self.summary,
-        }  # fmt: skip
+        }
 
     def save(self, path: str | Path) -> Path:
         """Write the report as JSON (atomically)."""
@@ -178,10 +179,19 @@ class _Problem:
         solver = self.rt.PathSolver()
         solver.loop_mode = "evaluated"
         cfg = self.config
-        paths = solver(rts.scene, max_depth=cfg.max_depth, samples_per_src=cfg.samples_per_src,
-                       max_num_paths_per_src=10**6, synthetic_array=True, los=True,
-                       specular_reflection=True, diffuse_reflection=cfg.diffuse,
-                       refraction=False, diffraction=cfg.diffraction, seed=cfg.seed)  # fmt: skip
+        paths = solver(
+            rts.scene,
+            max_depth=cfg.max_depth,
+            samples_per_src=cfg.samples_per_src,
+            max_num_paths_per_src=10**6,
+            synthetic_array=True,
+            los=True,
+            specular_reflection=True,
+            diffuse_reflection=cfg.diffuse,
+            refraction=False,
+            diffraction=cfg.diffraction,
+            seed=cfg.seed,
+        )
         a_re, a_im = paths.a
         n_paths = a_re.shape[-1]
         if n_paths == 0:
@@ -277,8 +287,13 @@ def fit_materials(
     for c in classes:
         names = {o.material for s in usable for o in s.twin.radio_objects() if o.class_name == c}
         initial[c] = MATERIALS[sorted(names)[0]]
-    config = _rt.TraceConfig(max_depth=max_depth, samples_per_src=samples_per_src,
-                             diffuse=diffuse, diffraction=False, seed=seed)  # fmt: skip
+    config = _rt.TraceConfig(
+        max_depth=max_depth,
+        samples_per_src=samples_per_src,
+        diffuse=diffuse,
+        diffraction=False,
+        seed=seed,
+    )
     t0 = time.perf_counter()
     prob = _Problem(usable, l2, classes, initial, config)
     prob.opt.set_learning_rate(learning_rate)
@@ -303,11 +318,17 @@ def fit_materials(
         losses.append(total / max(count, 1))
     fitted = prob.current()
     materials = {
-        c: RadioMaterialSpec(f"fitted-{c}", eps, sigma, float(np.clip(s, 0, 1)),
-                             initial[c].xpd_coefficient, initial[c].thickness_m,
-                             f"fitted on {len(usable)} calibration samples")
+        c: RadioMaterialSpec(
+            f"fitted-{c}",
+            eps,
+            sigma,
+            float(np.clip(s, 0, 1)),
+            initial[c].xpd_coefficient,
+            initial[c].thickness_m,
+            f"fitted on {len(usable)} calibration samples",
+        )
         for c, (eps, sigma, s, _) in fitted.items()
-    }  # fmt: skip
+    }
     summary = {
         "samples": len(usable),
         "skipped_samples": len(samples) - len(usable),
@@ -321,5 +342,6 @@ def fit_materials(
         summary["note"] = (
             f"fewer than {MIN_CALIBRATION_SAMPLES} samples: the fit is weakly identified"
         )
-    return MaterialFit(classes, materials, {c: v[3] for c, v in fitted.items()}, initial,
-                       np.array(losses), summary)  # fmt: skip
+    return MaterialFit(
+        classes, materials, {c: v[3] for c, v in fitted.items()}, initial, np.array(losses), summary
+    )

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 from meshtwin.beams.array import angle_grid_deg
 from meshtwin.constants import ALPHA_HW_DEG
 
-__all__ = ["PATH_KINDS", "SimulationResult", "receiver_response", "profile_from_paths"]
+__all__ = ["PATH_KINDS", "SimulationResult", "profile_from_paths", "receiver_response"]
 
 #: Path kinds: "LoS", or one letter per interaction (R specular, S diffuse, T transmission,
 #: D diffraction), e.g. "RD"; "P" is a point-reflector bounce.
@@ -72,13 +72,23 @@ class SimulationResult:
             "best_l2_beam": int(np.argmax(self.l2_powers)),
             "best_l1_beam": int(np.argmax(self.l1_powers)),
             "paths": [
-                {"azimuth_deg": float(a), "power": float(p), "delay_s": float(d), "kind": k,
-                 "object": o}
-                for a, p, d, k, o in zip(self.path_azimuth_deg, self.path_power,
-                                         self.path_delay_s, self.path_kind, self.path_object,
-                                         strict=True)
+                {
+                    "azimuth_deg": float(a),
+                    "power": float(p),
+                    "delay_s": float(d),
+                    "kind": k,
+                    "object": o,
+                }
+                for a, p, d, k, o in zip(
+                    self.path_azimuth_deg,
+                    self.path_power,
+                    self.path_delay_s,
+                    self.path_kind,
+                    self.path_object,
+                    strict=True,
+                )
             ],
-        }  # fmt: skip
+        }
 
 
 def receiver_response(

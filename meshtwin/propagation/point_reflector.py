@@ -26,8 +26,12 @@ from meshtwin.propagation.base import SimulationResult, profile_from_paths
 __all__ = ["angular_profile", "los_visible_from_depth", "path_terms", "simulate_point"]
 
 
-def path_terms(ue_xyz: ArrayLike, reflector_xyz: ArrayLike, reflectance: ArrayLike,
-               wavelength_m: float = WAVELENGTH_M):  # fmt: skip
+def path_terms(
+    ue_xyz: ArrayLike,
+    reflector_xyz: ArrayLike,
+    reflectance: ArrayLike,
+    wavelength_m: float = WAVELENGTH_M,
+):
     """Azimuths and weights of the line of sight and the reflector paths.
 
     Parameters
@@ -122,8 +126,9 @@ def angular_profile(
     return profile_from_paths(az, w, alpha_hw_deg, squared)
 
 
-def los_visible_from_depth(ue_xyz_world: ArrayLike, camera: Camera, range_m: ArrayLike,
-                           margin_m: float = 2.5) -> NDArray:  # fmt: skip
+def los_visible_from_depth(
+    ue_xyz_world: ArrayLike, camera: Camera, range_m: ArrayLike, margin_m: float = 2.5
+) -> NDArray:
     """Line-of-sight visibility from the twin's depth map (an option beyond the paper).
 
     The UE is visible when its GPS position projects into the image and the depth map there is
@@ -154,8 +159,14 @@ def los_visible_from_depth(ue_xyz_world: ArrayLike, camera: Camera, range_m: Arr
     return vis
 
 
-def simulate_point(twin, l2_patterns: NDArray, l1_patterns: NDArray, ue_position_m=None,
-                   squared: bool = False, los_visible: bool = True) -> SimulationResult:  # fmt: skip
+def simulate_point(
+    twin,
+    l2_patterns: NDArray,
+    l1_patterns: NDArray,
+    ue_position_m=None,
+    squared: bool = False,
+    los_visible: bool = True,
+) -> SimulationResult:
     """Point-reflector simulation of a twin (one UE position).
 
     Parameters

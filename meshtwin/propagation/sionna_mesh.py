@@ -3,9 +3,10 @@
 The UE transmits from its GPS position (antenna height from the site file); the BS receives with
 its 16-element array at its pose (:mod:`meshtwin._rt`). Beam powers are |w_k^H h|^2 of the
 coherent per-element channel; the profile is the path powers at their exact arrival azimuths
-convolved with the receiver response s(alpha) (:func:`meshtwin.propagation.base.profile_from_paths`),
-so that both simulators feed Eq. 2 and the adaptation alike. A :class:`MeshSimulator` builds the
-scene once and reuses it for every UE position.
+convolved with the receiver response s(alpha)
+(:func:`meshtwin.propagation.base.profile_from_paths`), so that both simulators feed Eq. 2 and
+the adaptation alike. A :class:`MeshSimulator` builds the scene once and reuses it for every UE
+position.
 """
 
 from __future__ import annotations
@@ -111,18 +112,31 @@ class MeshSimulator:
         self.check_ue(ue)
         c = self.config
         paths = _rt.trace(
-            self.rts, ue, self.twin.bs.position_m, self.twin.bs.heading_deg,
-            _rt.TraceConfig(max_depth=c.max_depth, samples_per_src=c.samples_per_src,
-                            diffuse=c.diffuse, diffraction=c.diffraction,
-                            refraction=c.refraction, seed=c.seed),
-        )  # fmt: skip
+            self.rts,
+            ue,
+            self.twin.bs.position_m,
+            self.twin.bs.heading_deg,
+            _rt.TraceConfig(
+                max_depth=c.max_depth,
+                samples_per_src=c.samples_per_src,
+                diffuse=c.diffuse,
+                diffraction=c.diffraction,
+                refraction=c.refraction,
+                seed=c.seed,
+            ),
+        )
         names = [o.name for o in self.objects]
-        first = [
-            next((names[int(k)] for k in row if k >= 0), "") for row in paths.objects
-        ] if paths.num_paths else []  # fmt: skip
+        first = (
+            [next((names[int(k)] for k in row if k >= 0), "") for row in paths.objects]
+            if paths.num_paths
+            else []
+        )
         # per-path amplitude gain: product over bounces of the gains of the objects hit
-        path_gain = np.prod(self.object_gain[np.where(paths.objects >= 0, paths.objects, -1)],
-                            axis=1) if paths.num_paths else np.ones(0)  # fmt: skip
+        path_gain = (
+            np.prod(self.object_gain[np.where(paths.objects >= 0, paths.objects, -1)], axis=1)
+            if paths.num_paths
+            else np.ones(0)
+        )
         h = (paths.coefficients @ path_gain)[None]
         power = paths.power * path_gain**2
         return SimulationResult(

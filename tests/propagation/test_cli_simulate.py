@@ -1,0 +1,106 @@
+"""``meshtwin simulate`` and ``meshtwin adapt`` end to end on the tiny dataset."""
+
+import json
+
+import numpy as np
+
+from meshtwin.cli import main
+
+
+def test_simulate_both_modes(tiny_dataset, tmp_path, capsys):
+    twin = tmp_path / "twin"
+    assert main(["build", str(tiny_dataset), "--index", "1", "--out", str(twin)]) == 0
+    for mode in ("point", "mesh"):
+        out = tmp_path / mode
+        argv = ["simulate", str(twin), "--mode", mode, "--out", str(out)]
+        assert main(argv + (["--max-depth", "1"] if mode == "mesh" else [])) == 0
+        d = json.loads((out / "result.json").read_text())
+        assert d["mode"] == mode and len(d["profile"]) == 180 and len(d["l2_powers"]) == 64
+        assert len(d["l1_powers"]) == 6 and d["paths"] and d["flags"] == []
+        z = np.load(out / "result.npz")
+        assert int(np.argmax(z["l2_powers"])) == d["best_l2_beam"]
+        assert (out / "profile.png").stat().st_size > 1000
+    capsys.readouterr()
+    assert main(["simulate", str(tmp_path / "none"), "--out", str(tmp_path / "x")]) == 2
+    assert "not a saved twin" in capsys.readouterr().err
+
+
+def test_adapt_linear_and_bad_requests(tiny_dataset, tmp_path, capsys):
+    # 3 samples are too few for M: the error says so
+    out = tmp_path / "ad"
+    assert main(["adapt", str(tiny_dataset), "--calibration", "3", "--out", str(out)]) == 2
+    assert "usable calibration samples" in capsys.readouterr().err
+    assert main(["adapt", str(tiny_dataset), "--calibration", "9", "--out", str(out)]) == 2
+    assert "more samples than the dataset's 3" in capsys.readouterr().err
+    argv = [
+        "adapt",
+        str(tiny_dataset),
+        "--calibration",
+        "3",
+        "--method",
+        "materials",
+        "--out",
+        str(out),
+    ]
+    assert main(argv) == 2
+    assert "use --mode mesh" in capsys.readouterr().err
+
+
+def test_adapt_materials_runs_and_reports(tiny_dataset, tmp_path, capsys):
+    out = tmp_path / "mat"
+    argv = [
+        "adapt",
+        str(tiny_dataset),
+        "--calibration",
+        "2",
+        "--mode",
+        "mesh",
+        "--method",
+        "materials",
+        "--iterations",
+        "2",
+        "--samples-per-src",
+        "5000",
+        "--max-depth",
+        "1",
+        "--out",
+        str(out),
+    ]
+    assert main(argv) == 0
+    assert "materials on 2 samples" in capsys.readouterr().out
+    report = json.loads((out / "materials.json").read_text())
+    assert len(report["loss_curve_db2"]) == 2 and "building" in report["fitted"]
+    assert (out / "loss_curve.png").is_file()
+
+
+def test_adapt_linear_on_enough_samples(tmp_path, capsys):
+    from meshtwin.synth.generate import generate_scenario
+    from meshtwin.synth.scenario import scenario_from_dict
+    from tests.conftest import TINY
+
+    s = scenario_from_dict(
+        {
+            **TINY,
+            "name": "twelve",
+            "num_samples": 12,
+            "image": {"width_px": 96, "height_px": 54},
+            "radio": {"max_depth": 1, "samples_per_src": 5000},
+        }
+    )
+    generate_scenario(s, tmp_path / "d", workers=1)
+    out = tmp_path / "ad"
+    argv = [
+        "adapt",
+        str(tmp_path / "d"),
+        "--calibration",
+        "12",
+        "--solver",
+        "ridge",
+        "--out",
+        str(out),
+    ]
+    assert main(argv) == 0
+    assert "linear map (ridge) on 12 samples" in capsys.readouterr().out
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["fit"]["loss_final"] < summary["fit"]["loss_identity"]
+    assert (out / "adaptation.npz").is_file() and (out / "example_profiles.png").is_file()
