@@ -7,11 +7,10 @@ VENV := .venv/bin
 setup:
 	@scripts/setup.sh
 
-# The benchmark demo arrives with the experiments; until then `make demo` checks the installation
-# (libLLVM, packages, one analytic Sionna RT trace).
+# The main job: the whole benchmark at reduced size (runs/demo/report.md, results.json).
 demo: setup
-	@echo "make demo: the benchmark demo is not built yet; running the installation self-check"
-	$(VENV)/meshtwin selfcheck
+	$(VENV)/meshtwin selfcheck --no-trace
+	$(VENV)/meshtwin demo --out runs/demo
 
 test: setup
 	$(VENV)/python -m pytest

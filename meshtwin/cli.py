@@ -159,6 +159,41 @@ def _cmd_adapt(args: argparse.Namespace) -> int:
     return cmd_adapt(args)
 
 
+def _cmd_demo(args: argparse.Namespace) -> int:
+    import dataclasses
+    import time
+    from pathlib import Path
+
+    from tqdm import tqdm
+
+    from meshtwin.experiments import demo_config, run_benchmark
+
+    cfg = demo_config()
+    if args.samples:
+        cfg = dataclasses.replace(cfg, samples_per_scenario=args.samples)
+    t0 = time.perf_counter()
+    print(
+        f"meshtwin demo: the benchmark at reduced size ({cfg.samples_per_scenario} samples per "
+        f"scenario at {cfg.image_size[0]}x{cfg.image_size[1]}, {cfg.seeds} seeds) -> {args.out}"
+    )
+    results = run_benchmark(
+        cfg,
+        args.out,
+        log=lambda m: print(f"meshtwin demo: {m}", flush=True),
+        progress=lambda it, desc="": tqdm(it, desc=desc, leave=False),
+    )
+    out = Path(args.out)
+    for name in ("table1_dba", "table2_l1_accuracy", "table3_l2_power_loss_db"):
+        print()
+        print((out / f"{name}.md").read_text())
+    print(
+        f"meshtwin demo: done in {time.perf_counter() - t0:.0f} s; report: {out / 'report.md'}, "
+        f"results: {out / 'results.json'}"
+    )
+    del results
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``meshtwin`` command."""
     parser = argparse.ArgumentParser(
@@ -396,6 +431,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the sample draw and the fit")
     p.add_argument("--out", required=True, metavar="DIR", help="folder for the fit")
     p.set_defaults(func=_cmd_adapt)
+
+    p = sub.add_parser(
+        "demo",
+        help="run the whole benchmark at reduced size and write a report (what make demo runs)",
+        description=(
+            "Generate the four synthetic scenarios at reduced size (cached between runs), build "
+            "twins, run every method (GPS-LoS, end-to-end, DT point, DT-Adapt, DT-mesh, "
+            "DT-mesh-Adapt, DT-mesh-Calibrated), print the paper's three tables and write "
+            "report.md, results.json and figures into --out."
+        ),
+    )
+    p.add_argument("--out", default="runs/demo", metavar="DIR", help="run folder (runs/demo)")
+    p.add_argument("--samples", type=int, metavar="N", help="samples per scenario (default 80)")
+    p.set_defaults(func=_cmd_demo)
     return parser
 
 

@@ -25,7 +25,7 @@ from meshtwin.metrics import (
     top_k_accuracy,
 )
 
-__all__ = ["evaluate", "l1_truth", "measured_profiles", "rank_from_profiles"]
+__all__ = ["evaluate", "evaluate_rankings", "l1_truth", "measured_profiles", "rank_from_profiles"]
 
 
 def measured_profiles(powers: ArrayLike, l2_patterns: ArrayLike, top_k: int = PROFILE_TOP_K):
@@ -90,6 +90,31 @@ def evaluate(
         raise ValueError(f"predicted_profiles: {bad} sample(s) are not finite")
     l2_rank = rank_from_profiles(pred, l2_patterns)
     l1_rank = rank_from_profiles(pred, l1_patterns)
+    return evaluate_rankings(l2_rank, l1_rank, powers, l1_patterns, l2_patterns, groups)
+
+
+def evaluate_rankings(
+    l2_rank: ArrayLike,
+    l1_rank: ArrayLike,
+    measured_powers: ArrayLike,
+    l1_patterns: ArrayLike,
+    l2_patterns: ArrayLike,
+    groups: ArrayLike | None = None,
+) -> dict:
+    """Every task score of beam rankings (for methods that rank beams without a profile, such
+    as GPS-LoS, or from their own beam powers). Same output as :func:`evaluate`.
+
+    Parameters
+    ----------
+    l2_rank : array_like of int, shape (num_samples, >= 3)
+    l1_rank : array_like of int, shape (num_samples, >= 2)
+    measured_powers : array_like, shape (num_samples, 64)
+    l1_patterns, l2_patterns : array_like, shape (6, 180), (64, 180)
+    groups : array_like, shape (num_samples,), optional
+    """
+    l2_rank = np.asarray(l2_rank)
+    l1_rank = np.asarray(l1_rank)
+    powers = np.asarray(measured_powers, dtype=np.float64)
     true_l2 = best_beam(powers)
     true_l1 = l1_truth(powers, l1_patterns, l2_patterns)
     measured = true_l2 >= 0
@@ -102,7 +127,7 @@ def evaluate(
         "l2_top3": top_k_accuracy(l2_rank, true_l2, 3),
         "l2_power_loss_db": power_loss_table(powers[measured], l2_rank[measured]),
     }
-    g = np.full(pred.shape[0], "all") if groups is None else np.asarray(groups).astype(str)
+    g = np.full(l2_rank.shape[0], "all") if groups is None else np.asarray(groups).astype(str)
     dba = dba_by_group(l2_rank[:, :3], true_l2, g)
     out["dba"] = dba if groups is not None else {"overall": dba["overall"]}
     return out

@@ -49,11 +49,11 @@ from meshtwin.constants import NUM_ANGLE_BINS
 __all__ = [
     "IMAGENET_MEAN",
     "IMAGENET_STD",
-    "BasicBlock",
+    "BasicBlock",  # noqa: F822 - torch classes, built on first access by __getattr__
     "E2EConfig",
     "E2EModel",
-    "EndToEndNet",
-    "ResNet18",
+    "EndToEndNet",  # noqa: F822
+    "ResNet18",  # noqa: F822
     "gps_encoding",
     "prepare_images",
     "train_end_to_end",
@@ -192,7 +192,9 @@ def _torch_classes() -> dict[str, type]:
             if int(hidden) < 1:
                 raise ValueError(f"hidden: expected a positive integer, got {hidden!r}")
             if not (math.isfinite(gps_sigma_deg) and gps_sigma_deg > 0):
-                raise ValueError(f"gps_sigma_deg: expected a positive number, got {gps_sigma_deg!r}")
+                raise ValueError(
+                    f"gps_sigma_deg: expected a positive number, got {gps_sigma_deg!r}"
+                )
             self.gps_sigma_deg = float(gps_sigma_deg)
             self.image_branch = ResNet18(NUM_ANGLE_BINS)
             self.gps_branch = nn.Linear(NUM_ANGLE_BINS, NUM_ANGLE_BINS)
@@ -511,7 +513,10 @@ class E2EModel:
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> E2EModel:
-        """Read a model written by :meth:`save` (weights at ``path``, metadata at ``<path>.json``)."""
+        """Read a model written by :meth:`save`: weights at ``path``, metadata at ``<path>.json``.
+
+        Raises FileNotFoundError when either file is missing.
+        """
         torch = _import_torch()
         p = Path(path)
         meta_p = _meta_path(p)
@@ -531,6 +536,14 @@ class E2EModel:
 
 def _meta_path(p: Path) -> Path:
     return p.with_name(p.name + ".json")
+
+
+def _adam(torch, net, lr: float):
+    """Adam, fused (several times faster on CPU) where this torch build supports it."""
+    try:
+        return torch.optim.Adam(net.parameters(), lr=lr, fused=True)
+    except (RuntimeError, TypeError, ValueError):  # pragma: no cover - older or exotic builds
+        return torch.optim.Adam(net.parameters(), lr=lr)
 
 
 def _new_network(config: E2EConfig):
@@ -604,7 +617,7 @@ def train_end_to_end(
         torch.manual_seed(config.seed)
         net = _new_network(config)
         net.train()
-        opt = torch.optim.Adam(net.parameters(), lr=config.learning_rate)
+        opt = _adam(torch, net, config.learning_rate)
         m = keep.size
         for epoch in range(1, config.epochs + 1):
             order = rng.permutation(m)

@@ -1,0 +1,101 @@
+"""Regenerate the paper's Tables I-III on the synthetic benchmark (protocol: compare/README.md).
+
+Every method (GPS-LoS, end-to-end, DT point, DT-Adapt, DT-mesh, DT-mesh-Adapt,
+DT-mesh-Calibrated) on the four scenarios; writes table1_dba.{md,csv},
+table2_l1_accuracy.{md,csv}, table3_l2_power_loss_db.{md,csv}, results.json, report.md and
+figures into --out, with the paper's own numbers (measured on the real DeepSense 6G data) beside.
+
+    .venv/bin/python compare/paper_tables.py --out runs/paper            # the full benchmark
+    .venv/bin/python compare/paper_tables.py --out runs/small --samples 120 --image 480x270
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from tqdm import tqdm
+
+from meshtwin.experiments import METHODS, BenchmarkConfig, run_benchmark, scenario_files
+
+
+def _size(text: str) -> tuple[int, int]:
+    w, h = (int(v) for v in text.lower().split("x"))
+    return w, h
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", default="runs/paper", help="run folder (data cached in OUT/data)")
+    p.add_argument("--scenarios", nargs="+", default=None, help="scenario files (default scenes/)")
+    p.add_argument(
+        "--samples",
+        type=int,
+        default=None,
+        help="samples per scenario (default: each scenario's num_samples)",
+    )
+    p.add_argument("--image", type=_size, default=None, metavar="WxH", help="image size override")
+    p.add_argument("--calibration", type=int, default=100, help="calibration samples (100)")
+    p.add_argument(
+        "--seeds", type=int, default=3, help="repeats of stochastic methods (3; paper 10)"
+    )
+    p.add_argument("--perception", choices=["oracle", "noisy"], default="noisy")
+    p.add_argument("--noise", default="mild", help="noise preset of the noisy perception")
+    p.add_argument(
+        "--e2e-image",
+        type=_size,
+        default=(224, 128),
+        metavar="WxH",
+        help="end-to-end network input size (224x128)",
+    )
+    p.add_argument("--e2e-epochs", type=int, default=15)
+    p.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
+    p.add_argument(
+        "--ground-truth-rays",
+        type=int,
+        default=None,
+        help="override the ground truth's rays per UE (tiny runs only)",
+    )
+    p.add_argument(
+        "--ground-truth-depth",
+        type=int,
+        default=None,
+        help="override the ground truth's max depth (tiny runs only)",
+    )
+    p.add_argument("--mesh-rays", type=int, default=200_000, help="mesh-mode rays per UE")
+    p.add_argument("--material-samples", type=int, default=10)
+    p.add_argument("--material-iterations", type=int, default=15)
+    p.add_argument("--sgd-epochs", type=int, default=3000)
+    a = p.parse_args(argv)
+    w, h = a.e2e_image
+    cfg = BenchmarkConfig(
+        scenarios=tuple(a.scenarios) if a.scenarios else scenario_files(),
+        samples_per_scenario=a.samples,
+        image_size=a.image,
+        calibration=a.calibration,
+        seeds=a.seeds,
+        perception=a.perception,
+        noise=a.noise,
+        e2e_image_size=(h, w),
+        e2e_epochs=a.e2e_epochs,
+        methods=tuple(a.methods),
+        ground_truth_samples_per_src=a.ground_truth_rays,
+        ground_truth_max_depth=a.ground_truth_depth,
+        mesh_samples_per_src=a.mesh_rays,
+        material_samples=a.material_samples,
+        material_iterations=a.material_iterations,
+        sgd_epochs=a.sgd_epochs,
+    )
+    t0 = time.perf_counter()
+    run_benchmark(
+        cfg,
+        a.out,
+        log=lambda m: print(f"paper_tables: {m}", flush=True),
+        progress=lambda it, desc="": tqdm(it, desc=desc, leave=False),
+    )
+    print(f"paper_tables: done in {time.perf_counter() - t0:.0f} s; {a.out}/report.md")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,192 @@
+"""The benchmark's tables (Markdown and CSV), figures and report from ``results.json``."""
+
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+
+import numpy as np
+
+from meshtwin._io import atomic_write
+
+__all__ = ["format_tables", "write_report"]
+
+_LABELS = {
+    "gps_los": "GPS-LoS",
+    "end_to_end": "end-to-end",
+    "dt_point": "DT (point)",
+    "dt_point_adapt": "DT-Adapt (point)",
+    "dt_mesh": "DT-mesh",
+    "dt_mesh_adapt": "DT-mesh-Adapt",
+    "dt_mesh_calibrated": "DT-mesh-Calibrated",
+}
+
+
+def _pm(mean: float, std: float | None) -> str:
+    return f"{mean:.3f}" if not std else f"{mean:.3f} ± {std:.3f}"
+
+
+def _paper_scenario(name: str) -> str:
+    return "".join(c for c in name if c.isdigit())[-2:]
+
+
+def format_tables(results: dict) -> dict[str, tuple[list[str], list[list[str]]]]:
+    """Table I (DBA), II (L1 accuracy) and III (L2 power loss) as (header, rows) of strings.
+
+    Each table has our numbers and, in ``paper:`` rows, the paper's own numbers measured on the
+    real DeepSense 6G scenarios 31-34.
+    """
+    from meshtwin.experiments import METHODS, PAPER_NUMBERS
+
+    scen = list(results["scenarios"])
+    seen = {n: results["scenarios"][n]["seen"] for n in scen}
+    t1_head = [
+        "method",
+        *[f"DBA {n} ({'seen' if seen[n] else 'unseen'})" for n in scen],
+        "DBA overall",
+    ]
+    t1 = []
+    for m in METHODS:
+        if m in results["dba"]:
+            std = results.get("dba_std", {}).get(m, {})
+            t1.append(
+                [
+                    _LABELS[m],
+                    *[_pm(results["dba"][m][n], std.get(n)) for n in scen],
+                    _pm(results["dba"][m]["overall"], std.get("overall")),
+                ]
+            )
+    for m, cell in PAPER_NUMBERS["dba"].items():
+        t1.append(
+            [
+                f"paper: {_LABELS[m]}",
+                *[f"{cell.get(_paper_scenario(n), float('nan')):.3f}" for n in scen],
+                f"{cell['overall']:.3f}",
+            ]
+        )
+    t2_head = ["method", "L1 top-1", "L1 top-2"]
+    t2 = []
+    for m in METHODS:
+        if m in results["l1_accuracy"]:
+            std = results.get("l1_accuracy_std", {}).get(m, {})
+            a = results["l1_accuracy"][m]
+            t2.append(
+                [_LABELS[m], _pm(a["top1"], std.get("top1")), _pm(a["top2"], std.get("top2"))]
+            )
+    for m, a in PAPER_NUMBERS["l1_accuracy"].items():
+        t2.append([f"paper: {_LABELS[m]}", f"{a['top1']:.3f}", f"{a['top2']:.3f}"])
+    t3_head = [
+        "scenario",
+        "method",
+        "p50 top-1",
+        "p50 top-2",
+        "p50 top-3",
+        "p95 top-1",
+        "p95 top-2",
+        "p95 top-3",
+    ]
+    t3 = []
+    for n in scen:
+        for m in METHODS:
+            if m in results["l2_power_loss_db"]:
+                c = results["l2_power_loss_db"][m][n]
+                t3.append([n, _LABELS[m], *[f"{x:.2f}" for x in c["p50"] + c["p95"]]])
+        for m, cells in PAPER_NUMBERS["l2_power_loss_db"].items():
+            p50, p95 = (
+                cells[_paper_scenario(n)] if _paper_scenario(n) in cells else ([np.nan] * 3,) * 2
+            )
+            t3.append([n, f"paper: {_LABELS[m]}", *[f"{x:.2f}" for x in list(p50) + list(p95)]])
+    return {
+        "table1_dba": (t1_head, t1),
+        "table2_l1_accuracy": (t2_head, t2),
+        "table3_l2_power_loss_db": (t3_head, t3),
+    }
+
+
+def _markdown(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _bar_chart(results: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    methods = [m for m in _LABELS if m in results["dba"]]
+    scen = [*results["scenarios"], "overall"]
+    fig, ax = plt.subplots(figsize=(8, 3.4), dpi=120)
+    width = 0.8 / len(methods)
+    for k, m in enumerate(methods):
+        vals = [results["dba"][m][s] for s in scen]
+        err = [results.get("dba_std", {}).get(m, {}).get(s, 0.0) for s in scen]
+        ax.bar(np.arange(len(scen)) + k * width, vals, width, yerr=err, label=_LABELS[m])
+    ax.set_xticks(np.arange(len(scen)) + 0.4 - width / 2, scen)
+    ax.set_ylabel("DBA")
+    ax.set_ylim(0, 1)
+    ax.legend(fontsize=7, ncol=4)
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp)
+    plt.close(fig)
+    tmp.replace(path)
+
+
+def write_report(results: dict, out: str | Path) -> Path:
+    """Write the tables (``*.md``, ``*.csv``), ``dba.png`` and ``report.md`` into ``out``."""
+    out = Path(out)
+    tables = format_tables(results)
+    parts = ["# meshtwin benchmark report", ""]
+    scen = results["scenarios"]
+    parts.append(
+        "Scenarios: "
+        + ", ".join(
+            f"{n} ({'seen' if v['seen'] else 'unseen'}, {v['n_test']} test samples)"
+            for n, v in scen.items()
+        )
+        + "."
+    )
+    t = results.get("timings_s", {})
+    if t:
+        parts.append(
+            f"Wall time {t.get('total', 0):.0f} s (data {t.get('data', 0):.0f} s, twins "
+            f"and simulation {t.get('twins_and_simulation', 0):.0f} s, methods "
+            f"{t.get('methods', 0):.0f} s)."
+        )
+    parts.append(
+        "Rows marked `paper:` are the paper's numbers, measured on the real DeepSense 6G "
+        "data (scenarios 31-34), not on this synthetic benchmark. The end-to-end network "
+        "starts from random weights (no pretrained weights can be downloaded here)."
+    )
+    titles = {
+        "table1_dba": "Table I: DBA per scenario and overall (pooled)",
+        "table2_l1_accuracy": "Table II: L1 prediction accuracy",
+        "table3_l2_power_loss_db": "Table III: L2 power loss [dB], 50th and 95th percentiles",
+    }
+    for key, (header, rows) in tables.items():
+        md = _markdown(header, rows)
+        with atomic_write(out / f"{key}.md") as f:
+            f.write(md + "\n")
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(header)
+        w.writerows(rows)
+        with atomic_write(out / f"{key}.csv") as f:
+            f.write(buf.getvalue())
+        parts += ["", f"## {titles[key]}", "", md]
+    _bar_chart(results, out / "dba.png")
+    parts += ["", "## Figures", "", "![DBA per scenario](dba.png)"]
+    for extra in ("explain.png", "explain_map.png"):
+        if (out / extra).is_file():
+            parts.append(f"![{extra}]({extra})")
+    secs = results.get("method_seconds_per_test_sample", {})
+    if secs:
+        parts += ["", "## Time per test sample", "", "| method | seconds |", "|---|---|"]
+        parts += [f"| {_LABELS.get(m, m)} | {v:.4f} |" for m, v in secs.items()]
+    with atomic_write(out / "report.md") as f:
+        f.write("\n".join(parts) + "\n")
+    return out / "report.md"

@@ -1,0 +1,157 @@
+"""Smoke tests of the benchmark: every method on a tiny run, the report, and the compare scripts."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from meshtwin.experiments import METHODS, BenchmarkConfig, run_benchmark, validate_results
+
+REPO = Path(__file__).resolve().parents[2]
+SCENES = tuple(str(REPO / "scenes" / f"synth{n}.json") for n in (31, 32, 33, 34))
+
+
+def _tiny_config(scenarios, **changes):
+    kw = dict(
+        scenarios=scenarios,
+        samples_per_scenario=16,
+        image_size=(64, 36),
+        ground_truth_samples_per_src=5000,
+        ground_truth_max_depth=1,
+        calibration=12,
+        seeds=2,
+        unseen_calibration_pass_share=0.5,
+        mesh_max_depth=1,
+        mesh_samples_per_src=5000,
+        material_samples=2,
+        material_iterations=1,
+        e2e_image_size=(32, 48),
+        e2e_epochs=1,
+        sgd_epochs=20,
+        workers=1,
+    )
+    return BenchmarkConfig(**(kw | changes))
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """Every method on the unseen scenario and one seen scenario (fast enough for CI)."""
+    out = tmp_path_factory.mktemp("bench") / "run"
+    lines = []
+    results = run_benchmark(_tiny_config(SCENES[:2]), out, log=lines.append)
+    return out, results, lines
+
+
+def _script(name):
+    spec = importlib.util.spec_from_file_location(name, REPO / "compare" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.slow
+def test_all_four_scenarios(tmp_path):
+    results = run_benchmark(
+        _tiny_config(SCENES, calibration=16), tmp_path / "r", log=lambda _: None
+    )
+    validate_results(results)
+    assert set(results["scenarios"]) == {"synth31", "synth32", "synth33", "synth34"}
+
+
+def test_results_have_the_documented_shape_and_ranges(tiny_run):
+    out, _, lines = tiny_run
+    on_disk = json.loads((out / "results.json").read_text())
+    validate_results(on_disk)
+    assert set(on_disk["dba"]) == set(METHODS)
+    assert on_disk["scenarios"]["synth31"]["seen"] is False
+    assert on_disk["calibration"] == {"synth31": 6, "synth32": 6}
+    assert all(v["n_test"] > 0 for v in on_disk["scenarios"].values())
+    for m in METHODS:
+        assert set(on_disk["l2_power_loss_db"][m]) == set(on_disk["scenarios"])
+    # the stochastic methods report a spread over the seeds, the others none
+    assert set(on_disk["dba_std"]) == set(METHODS)
+    assert on_disk["dba_std"]["gps_los"]["overall"] == 0.0
+    assert any("end_to_end: seed 1" in line for line in lines)
+
+
+def test_tables_report_and_figures_are_written(tiny_run):
+    out, _, _ = tiny_run
+    for name in ("table1_dba", "table2_l1_accuracy", "table3_l2_power_loss_db"):
+        md = (out / f"{name}.md").read_text()
+        assert "paper:" in md and "DT-mesh-Calibrated" in md
+        rows = (out / f"{name}.csv").read_text().splitlines()
+        assert len(rows) > 3
+    report = (out / "report.md").read_text()
+    assert "Table I" in report and "real DeepSense 6G data" in report
+    assert "random weights" in report
+    for png in ("dba.png", "explain.png", "explain_map.png"):
+        assert (out / png).stat().st_size > 5000
+    assert "explain.png" in report
+
+
+def test_results_validation_names_the_problem():
+    good = {
+        "scenarios": {"s": {"seen": True, "n_test": 3}},
+        "dba": {"gps_los": {"s": 0.5, "overall": 0.5}},
+        "l1_accuracy": {"gps_los": {"top1": 0.5, "top2": 0.9}},
+        "l2_power_loss_db": {"gps_los": {"s": {"p50": [0, 0, 0], "p95": [1, 1, 1]}}},
+    }
+    validate_results(good)
+    bad = json.loads(json.dumps(good))
+    bad["dba"]["gps_los"]["s"] = 1.5
+    with pytest.raises(ValueError, match=r"dba\['gps_los'\]: values outside"):
+        validate_results(bad)
+    bad = json.loads(json.dumps(good))
+    bad["dba"]["magic"] = bad["dba"].pop("gps_los")
+    with pytest.raises(ValueError, match="unknown method 'magic'"):
+        validate_results(bad)
+    bad = json.loads(json.dumps(good))
+    bad["l2_power_loss_db"]["gps_los"]["s"]["p50"] = [0, 0]
+    with pytest.raises(ValueError, match="shape"):
+        validate_results(bad)
+
+
+def test_rerun_reuses_the_cached_data(tiny_run):
+    out, _, _ = tiny_run
+    stamp = {p: p.stat().st_mtime_ns for p in (out / "data").rglob("*.jpg")}
+    cfg = _tiny_config(SCENES[:2], seeds=1, methods=("gps_los", "dt_point"))
+    results = run_benchmark(cfg, out, log=lambda _: None)
+    assert set(results["dba"]) == {"gps_los", "dt_point"}
+    assert stamp == {p: p.stat().st_mtime_ns for p in (out / "data").rglob("*.jpg")}
+
+
+def test_simulators_script(tiny_run, tmp_path):
+    out, _, _ = tiny_run
+    data = out / "data" / "synth32"
+    argv = [
+        str(data),
+        "--samples",
+        "3",
+        "--rays",
+        "3000",
+        "--only",
+        "point (paper)",
+        "mesh, depth 1",
+        "mesh, noisy harsh",
+        "--out",
+        str(tmp_path),
+    ]
+    assert _script("simulators").main(argv) == 0
+    res = json.loads((tmp_path / "simulators.json").read_text())["results"]
+    assert set(res) == {"point (paper)", "mesh, depth 1", "mesh, noisy harsh"}
+    for r in res.values():
+        assert r["samples"] == 3 and -1.0 <= r["corr"] <= 1.0 and r["peak_err"] >= 0
+        assert 0.0 <= r["best"] <= r["best1"] <= 1.0 and np.isfinite(r["beam_db"])
+    assert "profile corr" in (tmp_path / "simulators.md").read_text()
+
+
+def test_explain_script(tiny_run, tmp_path):
+    out, _, _ = tiny_run
+    data = out / "data" / "synth32"
+    index = json.loads((data / "summary.json").read_text())["num_samples"]
+    argv = [str(data), "--index", str(index), "--max-depth", "1", "--out", str(tmp_path)]
+    assert _script("explain").main(argv) == 0
+    assert (tmp_path / "explain.png").stat().st_size > 5000
+    assert (tmp_path / "explain_map.png").stat().st_size > 5000
