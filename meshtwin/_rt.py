@@ -33,6 +33,7 @@ __all__ = [
     "build_rt_scene",
     "builtin_scene_path",
     "move_objects",
+    "path_kind",
     "ray_cast",
     "read_xml_shapes",
     "set_class_materials",
@@ -122,6 +123,14 @@ class TracedPaths:
     def num_paths(self) -> int:
         """Number of paths."""
         return int(self.delay_s.size)
+
+
+def path_kind(flags) -> str:
+    """A path's interactions as letters: R specular, S diffuse, T refraction, D diffraction;
+    ``"LoS"`` for none. ``flags``: the path's row of :attr:`TracedPaths.interactions`."""
+    letters = {SPECULAR: "R", DIFFUSE: "S", REFRACTION: "T", DIFFRACTION: "D"}
+    s = "".join(letters.get(int(f), "?") for f in flags if f != INTERACTION_NONE)
+    return s or "LoS"
 
 
 class RTScene:

@@ -15,15 +15,6 @@ import numpy as np
 __all__ = ["explain_sample"]
 
 
-def _save(fig, path: Path) -> None:
-    import matplotlib.pyplot as plt
-
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp)
-    plt.close(fig)
-    tmp.replace(path)
-
-
 def explain_sample(
     twin,
     image_rgb: np.ndarray,
@@ -49,14 +40,11 @@ def explain_sample(
     num_paths : int
         Paths drawn on the map.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    from meshtwin._plot import pyplot, save_figure
     from meshtwin.beams import angle_grid_deg
     from meshtwin.classes import CLASS_COLOURS
 
+    plt = pyplot()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     cam = twin.camera
@@ -112,7 +100,7 @@ def explain_sample(
     ax_prof.legend(fontsize=7, ncol=3)
     fig.tight_layout()
     path1 = out / "explain.png"
-    _save(fig, path1)
+    save_figure(fig, path1)
 
     fig, ax = plt.subplots(figsize=(6, 6), dpi=110)
     for o in twin.objects:
@@ -152,5 +140,5 @@ def explain_sample(
     ax.set_title("top-down map of the twin with the strongest mesh-mode paths", fontsize=9)
     fig.tight_layout()
     path2 = out / "explain_map.png"
-    _save(fig, path2)
+    save_figure(fig, path2)
     return path1, path2

@@ -111,11 +111,9 @@ def _markdown(header: list[str], rows: list[list[str]]) -> str:
 
 
 def _bar_chart(results: dict, path: Path) -> None:
-    import matplotlib
+    from meshtwin._plot import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     methods = [m for m in _LABELS if m in results["dba"]]
     scen = [*results["scenarios"], "overall"]
     fig, ax = plt.subplots(figsize=(8, 3.4), dpi=120)
@@ -130,10 +128,7 @@ def _bar_chart(results: dict, path: Path) -> None:
     ax.legend(fontsize=7, ncol=4)
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp)
-    plt.close(fig)
-    tmp.replace(path)
+    save_figure(fig, path)
 
 
 def write_report(results: dict, out: str | Path) -> Path:

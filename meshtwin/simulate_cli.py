@@ -16,14 +16,10 @@ __all__ = ["cmd_adapt", "cmd_simulate", "plot_profile"]
 
 def plot_profile(path: Path, curves: dict, title: str) -> None:
     """Write a PNG of one or more profiles (label -> (180,) array), each scaled to unit peak."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    from meshtwin._plot import pyplot, save_figure
     from meshtwin.beams import angle_grid_deg
 
-    fig, ax = plt.subplots(figsize=(7, 3.2), dpi=120)
+    fig, ax = pyplot().subplots(figsize=(7, 3.2), dpi=120)
     for label, prof in curves.items():
         p = np.asarray(prof, dtype=float)
         peak = np.max(np.abs(p))
@@ -35,10 +31,7 @@ def plot_profile(path: Path, curves: dict, title: str) -> None:
     ax.legend(fontsize=8)
     ax.set_title(title, fontsize=9)
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp)
-    plt.close(fig)
-    tmp.replace(path)
+    save_figure(fig, path)
 
 
 def _simulator(mode, twin, l2, l1, max_depth):
@@ -219,18 +212,12 @@ def cmd_adapt(args) -> int:
 
 
 def _plot_loss(path: Path, losses: np.ndarray) -> None:
-    import matplotlib
+    from meshtwin._plot import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(5, 3), dpi=120)
+    fig, ax = pyplot().subplots(figsize=(5, 3), dpi=120)
     ax.plot(np.arange(1, len(losses) + 1), losses, marker=".")
     ax.set_xlabel("iteration")
     ax.set_ylabel("loss [dB$^2$]")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp)
-    plt.close(fig)
-    tmp.replace(path)
+    save_figure(fig, path)

@@ -50,12 +50,6 @@ class MeshConfig:
     seed: int = 1
 
 
-def _kind(flags) -> str:
-    letters = {_rt.SPECULAR: "R", _rt.DIFFUSE: "S", _rt.REFRACTION: "T", _rt.DIFFRACTION: "D"}
-    s = "".join(letters.get(int(f), "?") for f in flags if f != _rt.INTERACTION_NONE)
-    return s or "LoS"
-
-
 class MeshSimulator:
     """Sionna RT simulation of one twin, reusing the scene across UE positions.
 
@@ -146,7 +140,7 @@ class MeshSimulator:
             path_azimuth_deg=paths.azimuth_deg,
             path_power=power,
             path_delay_s=paths.delay_s,
-            path_kind=tuple(_kind(f) for f in paths.interactions),
+            path_kind=tuple(_rt.path_kind(f) for f in paths.interactions),
             path_object=tuple(first),
             mode="mesh",
         )

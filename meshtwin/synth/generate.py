@@ -349,12 +349,6 @@ def simulate_sample(scenario: Scenario, index: int) -> SampleResult:
     )
 
 
-def _interaction_string(flags: NDArray) -> str:
-    letters = {_rt.SPECULAR: "R", _rt.DIFFUSE: "S", _rt.REFRACTION: "T", _rt.DIFFRACTION: "D"}
-    s = "".join(letters.get(int(f), "?") for f in flags if f != _rt.INTERACTION_NONE)
-    return s or "LoS"
-
-
 def sidecars(result: SampleResult, scenario: Scenario) -> dict:
     """Ground-truth files of a sample: images (npz), object list and paths."""
     p = result.paths
@@ -367,7 +361,7 @@ def sidecars(result: SampleResult, scenario: Scenario) -> dict:
             "elevation_deg": float(p.elevation_deg[i]),
             "power_db": float(10 * np.log10(max(p.power[i], 1e-30))),
             "delay_ns": float(p.delay_s[i] * 1e9),
-            "type": _interaction_string(p.interactions[i]),
+            "type": _rt.path_kind(p.interactions[i]),
             "instances": [int(v) for v in obj_inst[i] if v > 0],
         }
         for i in order[:20]
