@@ -36,7 +36,6 @@ __all__ = [
     "path_kind",
     "ray_cast",
     "read_xml_shapes",
-    "set_class_materials",
     "trace",
 ]
 
@@ -178,6 +177,7 @@ def build_rt_scene(
     num_antennas: int = NUM_ANTENNAS,
     spacing_wavelengths: float = ELEMENT_SPACING_WAVELENGTHS,
     materials=None,
+    class_materials=None,
 ) -> RTScene:
     """Build a Sionna RT scene (one Sionna object per mesh object, materials from the table).
 
@@ -192,6 +192,8 @@ def build_rt_scene(
     materials : mapping of name -> RadioMaterialSpec, optional
         Material table the objects' ``material`` names refer to (default
         :data:`meshtwin.materials.MATERIALS`).
+    class_materials : mapping of class -> RadioMaterialSpec, optional
+        Per-class materials that replace the objects' own (e.g. fitted by calibration).
     """
     names = [o.name for o in objects]
     if len(set(names)) != len(names):
@@ -203,12 +205,18 @@ def build_rt_scene(
     scene = rt.Scene()
     scene.frequency = float(frequency_hz)
     table = MATERIALS if materials is None else materials
+    per_class = dict(class_materials or {})
     created = {}
+
+    def key(o):
+        return f"class-{o.class_name}" if o.class_name in per_class else o.material
+
     for o in objects:
-        if o.material not in created:
-            spec = table[o.material]
-            created[o.material] = rt.RadioMaterial(
-                f"mat-{spec.name}",
+        k = key(o)
+        if k not in created:
+            spec = per_class[o.class_name] if o.class_name in per_class else table[o.material]
+            created[k] = rt.RadioMaterial(
+                f"mat-{k}",
                 thickness=spec.thickness_m,
                 relative_permittivity=spec.relative_permittivity,
                 conductivity=spec.conductivity_s_per_m,
@@ -218,9 +226,7 @@ def build_rt_scene(
     if objects:
         scene.edit(
             add=[
-                rt.SceneObject(
-                    mi_mesh=_mi_mesh(mi, o), name=o.name, radio_material=created[o.material]
-                )
+                rt.SceneObject(mi_mesh=_mi_mesh(mi, o), name=o.name, radio_material=created[key(o)])
                 for o in objects
             ]
         )
@@ -454,24 +460,3 @@ def move_objects(rts: RTScene, bbox_centres_m: dict[str, NDArray]) -> None:
 
     for name, centre in bbox_centres_m.items():
         rts.scene.get(name).position = _point(mi, centre)
-
-
-def set_class_materials(rts: RTScene, objects: Sequence[MeshObject], specs: dict) -> None:
-    """Give every object of a class the material ``specs[class]`` (a RadioMaterialSpec);
-    classes not in ``specs`` keep theirs. One Sionna material is made per class."""
-    rt = import_sionna_rt()
-    made = {}
-    for o in objects:
-        spec = specs.get(o.class_name)
-        if spec is None:
-            continue
-        if o.class_name not in made:
-            made[o.class_name] = rt.RadioMaterial(
-                f"class-{o.class_name}",
-                thickness=spec.thickness_m,
-                relative_permittivity=spec.relative_permittivity,
-                conductivity=spec.conductivity_s_per_m,
-                scattering_coefficient=spec.scattering_coefficient,
-                xpd_coefficient=spec.xpd_coefficient,
-            )
-        rts.scene.get(o.name).radio_material = made[o.class_name]

@@ -5,7 +5,11 @@ measured beam powers) over a calibration set. Two solvers:
 
 * ``"sgd"`` — as the paper: mini-batch stochastic gradient descent, batch 256, learning rate
   1e-3, starting from the identity (momentum 0.9 and the number of epochs are ours, documented
-  defaults).
+  defaults). With ``validation_share > 0`` (default 0.2) that share of the calibration samples is
+  held out and the map of the epoch with the lowest held-out loss is kept (early stopping):
+  M has 32,400 parameters and a calibration set has about 100 samples, so running SGD to
+  convergence overfits (in the demo benchmark, M fitted on 32 samples to convergence lowered
+  the DBA of every twin it adapted).
 * ``"ridge"`` — closed form, M = R_meas^T R_DT (R_DT^T R_DT + lambda I)^-1, the minimiser of the
   same loss plus lambda ||M - 0||^2 scaled per sample.
 
@@ -145,6 +149,7 @@ def fit_linear(
     momentum: float = 0.9,
     ridge: float = 1e-3,
     seed: int = 0,
+    validation_share: float = 0.2,
 ) -> LinearAdaptation:
     """Fit M on a calibration set.
 
@@ -159,7 +164,9 @@ def fit_linear(
     ridge : float
         lambda of the closed form, relative to the mean squared profile norm.
     seed : int
-        Shuffling of the SGD batches.
+        Shuffling of the SGD batches and of the validation split.
+    validation_share : float
+        SGD only: share of the samples held out for early stopping (0 disables it).
     """
     x, y, skipped = _check(twin_profiles, measured_profiles)
     n = x.shape[0]
@@ -171,19 +178,35 @@ def fit_linear(
     elif method == "sgd":
         if batch_size < 1 or learning_rate <= 0 or epochs < 1:
             raise ValueError("batch_size, learning_rate and epochs must be positive")
+        if not 0.0 <= validation_share < 1.0:
+            raise ValueError(f"validation_share must lie in [0, 1), got {validation_share}")
         rng = np.random.default_rng(seed)
+        n_val = round(validation_share * n) if validation_share > 0 else 0
+        n_val = min(n_val, n - 1)
+        perm = rng.permutation(n)
+        val, train = perm[:n_val], perm[n_val:]
+        xt, yt = x[train], y[train]
         m = np.eye(NUM_ANGLE_BINS)
         velocity = np.zeros_like(m)
         losses = np.empty(int(epochs))
+        best_m, best_val, best_epoch = m.copy(), np.inf, 0
+        if n_val:
+            best_val = float(np.mean((x[val] @ m.T - y[val]) ** 2))
         for e in range(int(epochs)):
-            order = rng.permutation(n)
-            for k in range(0, n, int(batch_size)):
+            order = rng.permutation(len(train))
+            for k in range(0, len(train), int(batch_size)):
                 b = order[k : k + batch_size]
-                err = x[b] @ m.T - y[b]  # (B, 180)
-                grad = 2.0 * err.T @ x[b] / len(b)  # d mean||.||^2 / dM (per sample)
+                err = xt[b] @ m.T - yt[b]  # (B, 180)
+                grad = 2.0 * err.T @ xt[b] / len(b)  # d mean||.||^2 / dM (per sample)
                 velocity = momentum * velocity - learning_rate * grad
                 m = m + velocity
-            losses[e] = float(np.mean((x @ m.T - y) ** 2))
+            losses[e] = float(np.mean((xt @ m.T - yt) ** 2))
+            if n_val:
+                v = float(np.mean((x[val] @ m.T - y[val]) ** 2))
+                if v < best_val:
+                    best_m, best_val, best_epoch = m.copy(), v, e + 1
+        if n_val:
+            m = best_m
     else:
         raise ValueError(f"method must be 'sgd' or 'ridge', got {method!r}")
     identity_loss = float(np.mean((x - y) ** 2))
@@ -191,6 +214,12 @@ def fit_linear(
         "samples": n,
         "skipped": skipped,
         "loss_identity": identity_loss,
-        "loss_final": float(losses[-1]),
+        "loss_final": float(np.mean((x @ m.T - y) ** 2)),
     }
+    if method == "sgd" and validation_share > 0:
+        summary |= {
+            "validation_samples": int(n_val),
+            "best_epoch": int(best_epoch),
+            "loss_validation": float(best_val),
+        }
     return LinearAdaptation(m, method, dict(config or {}), losses, summary)

@@ -80,9 +80,9 @@ class MeshSimulator:
         self.l2, self.l1 = l2, l1
         self.config = config or MeshConfig()
         self.objects = twin.radio_objects()
-        self.rts = _rt.build_rt_scene(self.objects, num_antennas=l2.weights.shape[1])
-        if class_materials:
-            _rt.set_class_materials(self.rts, self.objects, class_materials)
+        self.rts = _rt.build_rt_scene(
+            self.objects, num_antennas=l2.weights.shape[1], class_materials=class_materials
+        )
         gains = class_gain_db or {}
         self.object_gain = np.array(
             [10 ** (gains.get(o.class_name, 0.0) / 20) for o in self.objects] + [1.0]

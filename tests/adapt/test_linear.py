@@ -70,3 +70,18 @@ def test_save_load_and_configuration_check(tmp_path):
     np.testing.assert_allclose(back.apply(x, cfg), fit.apply(x))
     with pytest.raises(CalibrationError, match="another configuration"):
         back.apply(x, {"mode": "mesh", "num_beams": 64})
+
+
+def test_sgd_early_stopping_keeps_the_best_held_out_map():
+    rng = np.random.default_rng(7)
+    x = _profiles(30, 6)
+    y = x @ _distortion().T + rng.normal(0, 0.05, x.shape)  # few, noisy samples
+    fit = fit_linear(x, y, "sgd", epochs=300, validation_share=0.3, seed=1)
+    s = fit.summary
+    assert s["validation_samples"] == 9 and 0 <= s["best_epoch"] <= 300
+    identity_val = fit_linear(
+        x, y, "sgd", epochs=1, learning_rate=1e-12, validation_share=0.3, seed=1
+    ).summary["loss_validation"]
+    assert s["loss_validation"] <= identity_val
+    with pytest.raises(ValueError, match="validation_share"):
+        fit_linear(x, y, "sgd", validation_share=1.0)
