@@ -315,7 +315,7 @@ def run_benchmark(
     t0 = time.perf_counter()
     needs_twin = {m for m in cfg.methods if m.startswith("dt_")}
     rows = {s.name: np.union1d(s.test, calib.get(s.name, np.zeros(0, int))) for s in scen}
-    point_prof, mesh_prof, mesh_rank, twins = {}, {}, {}, {}
+    point_prof, mesh_prof, mesh_rank, mesh_l1_rank, twins = {}, {}, {}, {}, {}
     flags = {"ue_inside_mesh": 0, "no_paths": 0}
     sim_seconds = {"twin": 0.0, "point": 0.0, "mesh": 0.0}
     if needs_twin:
@@ -349,9 +349,13 @@ def run_benchmark(
                         flags["no_paths"] += int(res is not None)
                         mesh_prof[key] = point_prof[key]  # documented fallback, counted
                         mesh_rank[key] = rank_from_profiles(point_prof[key][None], l2.patterns)[0]
+                        mesh_l1_rank[key] = rank_from_profiles(point_prof[key][None], l1.patterns)[
+                            0
+                        ]
                     else:
                         mesh_prof[key] = res.profile
                         mesh_rank[key] = np.argsort(-res.l2_powers, kind="stable")
+                        mesh_l1_rank[key] = np.argsort(-res.l1_powers, kind="stable")
         log(
             f"twins: {len(twins)} twins built and simulated"
             + (f" (fallbacks: {flags})" if any(flags.values()) else "")
@@ -403,8 +407,12 @@ def run_benchmark(
             if mode == "point":
                 rankings[base] = [from_profiles(test_prof)]
             else:
-                l1_rank = rank_from_profiles(test_prof, l1.patterns)
-                rankings[base] = [(np.stack([mesh_rank[k] for k in test_keys]), l1_rank)]
+                rankings[base] = [
+                    (
+                        np.stack([mesh_rank[k] for k in test_keys]),
+                        np.stack([mesh_l1_rank[k] for k in test_keys]),
+                    )
+                ]
         if adapt in cfg.methods:
             from meshtwin.adapt.linear import fit_linear
 
@@ -447,14 +455,12 @@ def run_benchmark(
         mesh_cfg = MeshConfig(
             max_depth=cfg.mesh_max_depth, samples_per_src=cfg.mesh_samples_per_src
         )
-        prof_cal = []
+        l1_ranks = []
         for k in wrap(test_keys, desc="calibrated mesh"):
             res = MeshSimulator(twins[k], l2, l1, mesh_cfg, mfit.materials, mfit.gain_db).simulate()
             ranks.append(np.argsort(-res.l2_powers, kind="stable"))
-            prof_cal.append(res.profile)
-        rankings["dt_mesh_calibrated"] = [
-            (np.stack(ranks), rank_from_profiles(np.stack(prof_cal), l1.patterns))
-        ]
+            l1_ranks.append(np.argsort(-res.l1_powers, kind="stable"))
+        rankings["dt_mesh_calibrated"] = [(np.stack(ranks), np.stack(l1_ranks))]
         totals["dt_mesh_calibrated"] = time.perf_counter() - t0
         times["dt_mesh_calibrated"] = totals["dt_mesh_calibrated"] / len(test_keys)
     if "end_to_end" in cfg.methods:
