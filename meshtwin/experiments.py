@@ -456,8 +456,18 @@ def run_benchmark(
             max_depth=cfg.mesh_max_depth, samples_per_src=cfg.mesh_samples_per_src
         )
         l1_ranks = []
+        from meshtwin.propagation.sionna_mesh import UEInsideMeshError
+
         for k in wrap(test_keys, desc="calibrated mesh"):
-            res = MeshSimulator(twins[k], l2, l1, mesh_cfg, mfit.materials, mfit.gain_db).simulate()
+            try:
+                sim = MeshSimulator(twins[k], l2, l1, mesh_cfg, mfit.materials, mfit.gain_db)
+                res = sim.simulate()
+            except UEInsideMeshError:  # same fallback as dt_mesh (counted there)
+                res = None
+            if res is None or res.num_paths == 0:
+                ranks.append(mesh_rank[k])
+                l1_ranks.append(mesh_l1_rank[k])
+                continue
             ranks.append(np.argsort(-res.l2_powers, kind="stable"))
             l1_ranks.append(np.argsort(-res.l1_powers, kind="stable"))
         rankings["dt_mesh_calibrated"] = [(np.stack(ranks), np.stack(l1_ranks))]

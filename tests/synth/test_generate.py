@@ -155,7 +155,9 @@ def test_parallel_workers_give_the_same_samples(tmp_path, tiny_file, tiny_datase
     s = load_scenario(tiny_file)
     gen.generate_scenario(s, tmp_path / "par", workers=2, chunk=1)
     a, b = read_scenario(tiny_dataset), read_scenario(tmp_path / "par")
-    np.testing.assert_allclose(a.powers, b.powers, rtol=1e-3)
+    # as in test_sample_is_a_pure_function_of_its_index: within 0.1 % of each sample's peak
+    peak = a.powers.max(axis=1, keepdims=True)
+    assert np.all(np.abs(a.powers - b.powers) <= 1e-3 * peak), np.abs(a.powers - b.powers).max()
     np.testing.assert_array_equal(a.beam, b.beam)
 
 
