@@ -18,13 +18,12 @@ import argparse
 import json
 import os
 import platform
-import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+from _common import generate
 
 
 def main() -> None:
@@ -63,22 +62,7 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(tmp) / "data"
-        subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "meshtwin",
-                "synth",
-                str(args.scenario),
-                "--out",
-                str(data),
-                "--samples",
-                str(args.samples),
-            ],
-            check=True,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
+        generate(args.scenario, data, args.samples)
         summary = json.loads((data / "summary.json").read_text())
         gt_rt = summary["mean_timings_s_per_sample"]["ray_tracing"]
         from meshtwin.data import read_scenario

@@ -13,12 +13,12 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import subprocess
-import sys
 import tempfile
 import time
 import warnings
 from pathlib import Path
+
+from _common import generate
 
 
 def _peak_rss_gib() -> float:
@@ -39,24 +39,7 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(tmp) / "data"
-        subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "meshtwin",
-                "synth",
-                str(args.scenario),
-                "--out",
-                str(data),
-                "--samples",
-                str(args.samples),
-                "--workers",
-                "1",
-            ],
-            check=True,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
+        generate(args.scenario, data, args.samples, workers=1)
         import numpy as np
 
         from meshtwin.data import read_scenario

@@ -376,6 +376,19 @@ def run_benchmark(
     last_fit: dict = {}
     last_model = None
 
+    def ue_azimuths(keys):
+        """UE azimuth [deg] from the (last) GPS fix of each (scenario, row)."""
+        return np.array(
+            [
+                ue_azimuth_deg(
+                    ds_of[n].ue_latlon_deg[r].reshape(-1, 2)[-1:],
+                    ds_of[n].site.bs_latlon_deg,
+                    ds_of[n].site.bs,
+                )[0]
+                for n, r in keys
+            ]
+        )
+
     def from_profiles(prof):
         return rank_from_profiles(prof, l2.patterns), rank_from_profiles(prof, l1.patterns)
 
@@ -385,16 +398,7 @@ def run_benchmark(
             times[f"dt_{mode}"] = (sim_seconds["twin"] + sim_seconds[mode]) / n_twins
     if "gps_los" in cfg.methods:
         t0 = time.perf_counter()
-        az = np.array(
-            [
-                ue_azimuth_deg(
-                    ds_of[n].ue_latlon_deg[r].reshape(-1, 2)[-1:],
-                    ds_of[n].site.bs_latlon_deg,
-                    ds_of[n].site.bs,
-                )[0]
-                for n, r in test_keys
-            ]
-        )
+        az = ue_azimuths(test_keys)
         rankings["gps_los"] = [(gps_los_ranking(az, l2), gps_los_ranking(az, l1))]
         totals["gps_los"] = time.perf_counter() - t0
         times["gps_los"] = totals["gps_los"] / len(test_keys)
@@ -481,17 +485,7 @@ def run_benchmark(
 
         def batch(keys):
             paths = [ds_of[n].image_paths[r][-1] for n, r in keys]
-            az = np.array(
-                [
-                    ue_azimuth_deg(
-                        ds_of[n].ue_latlon_deg[r].reshape(-1, 2)[-1:],
-                        ds_of[n].site.bs_latlon_deg,
-                        ds_of[n].site.bs,
-                    )[0]
-                    for n, r in keys
-                ]
-            )
-            return e2e.prepare_images(paths, cfg.e2e_image_size), az
+            return e2e.prepare_images(paths, cfg.e2e_image_size), ue_azimuths(keys)
 
         x_tr, az_tr = batch(train_keys)
         y_tr = measured_profiles(np.stack([ds_of[n].powers[r] for n, r in train_keys]), l2.patterns)
