@@ -142,12 +142,14 @@ class RTScene:
         self.scene = scene
         self.names = names
         self.id_to_index = id_to_index
+        # object id -> index lookup table, built once (used by every trace and ray cast)
+        self._lut = np.full(max(id_to_index, default=0) + 2, -1, dtype=np.int64)
+        for k, v in id_to_index.items():
+            self._lut[k] = v
 
     def object_index(self, ids: NDArray) -> NDArray:
         """Map Sionna object ids (any shape) to indices into the object list (-1 for unknown)."""
-        lut = np.full(max(self.id_to_index, default=0) + 2, -1, dtype=np.int64)
-        for k, v in self.id_to_index.items():
-            lut[k] = v
+        lut = self._lut
         ids = np.asarray(ids, dtype=np.int64)
         inside = (ids >= 0) & (ids < lut.size)
         return np.where(inside, lut[np.clip(ids, 0, lut.size - 1)], -1)

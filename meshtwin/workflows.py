@@ -144,6 +144,17 @@ def _perceive_photo(args, t0: float) -> BuildInputs:
     )
 
 
+def _sidecar_perception(ds, row: int, backend: str, noise: str, seed: int, shape):
+    """Oracle or noisy perception of a synthetic dataset row (from its ground-truth sidecars)."""
+    if backend == "oracle":
+        from meshtwin.perception.oracle import oracle_perception
+
+        return oracle_perception(ds.sidecar_paths[row], shape)
+    from meshtwin.perception.noisy import noisy_perception
+
+    return noisy_perception(ds.sidecar_paths[row], noise, seed, shape)
+
+
 def _perceive_sample(args, t0: float) -> BuildInputs:
     from meshtwin.data import read_dataset
 
@@ -168,14 +179,8 @@ def _perceive_sample(args, t0: float) -> BuildInputs:
     t1 = time.perf_counter()
     backend = args.perception or "oracle"
     shape = rgb.shape[:2]
-    if backend == "oracle":
-        from meshtwin.perception.oracle import oracle_perception
-
-        perception = oracle_perception(ds.sidecar_paths[row], shape)
-    elif backend == "noisy":
-        from meshtwin.perception.noisy import noisy_perception
-
-        perception = noisy_perception(ds.sidecar_paths[row], args.noise, args.seed, shape)
+    if backend in ("oracle", "noisy"):
+        perception = _sidecar_perception(ds, row, backend, args.noise, args.seed, shape)
     else:
         perception = _onnx_perception(args, ds.site).run(rgb)
     t2 = time.perf_counter()
@@ -208,16 +213,9 @@ def twin_for_sample(
 
     site = ds.site
     shape = (site.camera.intrinsics.height_px, site.camera.intrinsics.width_px)
-    if perception == "oracle":
-        from meshtwin.perception.oracle import oracle_perception
-
-        per = oracle_perception(ds.sidecar_paths[row], shape)
-    elif perception == "noisy":
-        from meshtwin.perception.noisy import noisy_perception
-
-        per = noisy_perception(ds.sidecar_paths[row], noise, seed + int(ds.index[row]), shape)
-    else:
+    if perception not in ("oracle", "noisy"):
         raise BuildError(f"perception {perception!r} needs images and models; use oracle or noisy")
+    per = _sidecar_perception(ds, row, perception, noise, seed + int(ds.index[row]), shape)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", TwinWarning)
         twin = build_twin(
