@@ -9,14 +9,20 @@ and calibration sample, runs the methods
 ``end_to_end``                ResNet-18 + GPS network trained on train + calibration
 ``dt_point``                  the paper's point-reflector twin, Eq. 2
 ``dt_point_adapt``            ... with the linear map M fitted on the calibration set
+``dt_point_adapt_beams``      ... with M fitted to the measured beam powers (ours)
 ``dt_mesh``                   Sionna RT on the mesh twin (its coherent beam powers)
 ``dt_mesh_adapt``             the mesh twin's profile with M, Eq. 2
+``dt_mesh_adapt_beams``       ... with M fitted to the measured beam powers (ours)
 ``dt_mesh_calibrated``        the mesh twin with per-class materials and gains fitted
                               through Sionna RT's gradients on calibration samples
 ============================  ==========================================================
 
 and scores them (DBA per scenario and pooled, L1 top-1/2, L2 power-loss percentiles). Stochastic
-methods (the network, SGD) are repeated over seeds and reported as mean and standard deviation.
+methods (the network, SGD, the cross-validation folds of the beam fit) are repeated over seeds and
+reported as mean and standard deviation. The ``*_adapt`` rows are the paper's map (SGD to the
+measured profiles of Eq. 1); the ``*_adapt_beams`` rows are
+:func:`meshtwin.adapt.linear.fit_beam_linear` (closed form to the measured beam powers, ridge
+toward the identity chosen by cross-validation), which avoids the Eq. 1 target's bias.
 """
 
 from __future__ import annotations
@@ -47,13 +53,17 @@ METHODS = (
     "end_to_end",
     "dt_point",
     "dt_point_adapt",
+    "dt_point_adapt_beams",
     "dt_mesh",
     "dt_mesh_adapt",
+    "dt_mesh_adapt_beams",
     "dt_mesh_calibrated",
 )
 
 #: Which methods are stochastic (repeated over seeds).
-_STOCHASTIC = frozenset({"end_to_end", "dt_point_adapt", "dt_mesh_adapt"})
+_STOCHASTIC = frozenset(
+    {"end_to_end", "dt_point_adapt", "dt_mesh_adapt", "dt_point_adapt_beams", "dt_mesh_adapt_beams"}
+)
 
 #: The paper's own numbers, measured on the real DeepSense 6G data (scenarios 31-34), for the
 #: tables: DBA (Table I), L1 accuracy (Table II) and L2 power loss p50/p95 top-1/2/3 (Table III).
@@ -403,8 +413,8 @@ def run_benchmark(
         totals["gps_los"] = time.perf_counter() - t0
         times["gps_los"] = totals["gps_los"] / len(test_keys)
     for mode, prof in (("point", point_prof), ("mesh", mesh_prof)):
-        base, adapt = f"dt_{mode}", f"dt_{mode}_adapt"
-        if base not in cfg.methods and adapt not in cfg.methods:
+        base, adapt, beams = f"dt_{mode}", f"dt_{mode}_adapt", f"dt_{mode}_adapt_beams"
+        if not {base, adapt, beams} & set(cfg.methods):
             continue
         test_prof = np.stack([prof[k] for k in test_keys])
         if base in cfg.methods:
@@ -417,10 +427,10 @@ def run_benchmark(
                         np.stack([mesh_l1_rank[k] for k in test_keys]),
                     )
                 ]
+        cal_prof = np.stack([prof[k] for k in cal_keys])
         if adapt in cfg.methods:
             from meshtwin.adapt.linear import fit_linear
 
-            cal_prof = np.stack([prof[k] for k in cal_keys])
             rankings[adapt] = []
             t0 = time.perf_counter()
             for seed in range(cfg.seeds):
@@ -439,6 +449,25 @@ def run_benchmark(
             log(
                 f"{adapt}: M fitted on {fit.summary['samples']} calibration samples "
                 f"(MSE {fit.summary['loss_identity']:.4f} -> {fit.summary['loss_final']:.4f})"
+            )
+        if beams in cfg.methods:
+            from meshtwin.adapt.linear import fit_beam_linear
+
+            rankings[beams] = []
+            t0 = time.perf_counter()
+            chosen = []
+            for seed in range(cfg.seeds):
+                fit = fit_beam_linear(
+                    cal_prof, powers_cal, l2.patterns, config={"mode": mode}, seed=seed
+                )
+                chosen.append(fit.summary["ridge"])
+                rankings[beams].append(from_profiles(fit.apply(test_prof)))
+            totals[beams] = time.perf_counter() - t0
+            times[beams] = totals[beams] / (cfg.seeds * len(test_keys))
+            log(
+                f"{beams}: M fitted on {fit.summary['samples']} calibration samples, ridge "
+                f"{chosen} by cross-validation (beam MSE {fit.summary['loss_identity']:.4f} -> "
+                f"{fit.summary['loss_final']:.4f})"
             )
     if "dt_mesh_calibrated" in cfg.methods:
         from meshtwin.adapt.materials import CalibrationSample, fit_materials

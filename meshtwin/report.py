@@ -17,8 +17,10 @@ _LABELS = {
     "end_to_end": "end-to-end",
     "dt_point": "DT (point)",
     "dt_point_adapt": "DT-Adapt (point)",
+    "dt_point_adapt_beams": "DT-Adapt-beams (point, ours)",
     "dt_mesh": "DT-mesh",
     "dt_mesh_adapt": "DT-mesh-Adapt",
+    "dt_mesh_adapt_beams": "DT-mesh-Adapt-beams (ours)",
     "dt_mesh_calibrated": "DT-mesh-Calibrated",
 }
 
