@@ -376,7 +376,8 @@ def build_parser() -> argparse.ArgumentParser:
         description=(
             "Build twins of N calibration samples of a dataset, simulate them, and fit either "
             "the paper's linear map M (--method linear; SGD as the paper or closed-form ridge) "
-            "between twin and measured profiles, or per-class radio materials and gains through "
+            "between twin and measured profiles, or M fitted to the measured beam powers "
+            "(--solver beams, ours), or per-class radio materials and gains through "
             "Sionna RT's gradients (--method materials, --mode mesh)."
         ),
     )
@@ -397,9 +398,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--solver",
-        choices=["sgd", "ridge"],
+        choices=["sgd", "ridge", "beams"],
         default="sgd",
-        help="for --method linear: SGD (batch 256, lr 1e-3, as the paper) or ridge",
+        help=(
+            "for --method linear: fit M to the measured profiles (Eq. 1) by SGD (batch 256, lr "
+            "1e-3, as the paper) or by ridge, or fit it to the measured beam powers in closed "
+            "form with a ridge pull toward the identity chosen by 5-fold cross-validation "
+            "('beams', ours; avoids the bias of the Eq. 1 target)"
+        ),
     )
     p.add_argument("--epochs", type=int, default=3000, help="SGD epochs (default 3000)")
     p.add_argument(

@@ -108,7 +108,7 @@ def _calibration_rows(ds, n: int, seed: int) -> np.ndarray:
 
 def cmd_adapt(args) -> int:
     """Fit the linear map M or the materials on N calibration samples of a dataset."""
-    from meshtwin.adapt.linear import CalibrationError, fit_linear
+    from meshtwin.adapt.linear import CalibrationError, fit_beam_linear, fit_linear
     from meshtwin.data import read_dataset
     from meshtwin.propagation.sionna_mesh import UEInsideMeshError
     from meshtwin.tasks import evaluate, measured_profiles
@@ -150,9 +150,14 @@ def cmd_adapt(args) -> int:
         if args.method == "linear":
             r_dt = np.stack([s.profile for s in sims])
             r_meas = measured_profiles(ds.powers[used], l2.patterns)
-            fit = fit_linear(
-                r_dt, r_meas, args.solver, config=config, epochs=args.epochs, seed=args.seed
-            )
+            if args.solver == "beams":
+                fit = fit_beam_linear(
+                    r_dt, ds.powers[used], l2.patterns, config=config, seed=args.seed
+                )
+            else:
+                fit = fit_linear(
+                    r_dt, r_meas, args.solver, config=config, epochs=args.epochs, seed=args.seed
+                )
             fit.save(out / "adaptation")
             before = evaluate(r_dt, ds.powers[used], l2.patterns, l1.patterns)
             after = evaluate(fit.apply(r_dt), ds.powers[used], l2.patterns, l1.patterns)
@@ -167,7 +172,8 @@ def cmd_adapt(args) -> int:
                 f"calibration sample {int(ds.index[used[0]])}",
             )
             line = (
-                f"linear map ({args.solver}) on {fit.summary['samples']} samples: MSE "
+                f"linear map ({args.solver}) on {fit.summary['samples']} samples: "
+                f"{'beam-power' if args.solver == 'beams' else 'profile'} MSE "
                 f"{fit.summary['loss_identity']:.4f} -> {fit.summary['loss_final']:.4f}; "
                 f"L2 top-1 on the calibration set {before['l2_top1']:.2f} -> "
                 f"{after['l2_top1']:.2f}"

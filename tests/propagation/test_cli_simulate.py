@@ -74,6 +74,7 @@ def test_adapt_materials_runs_and_reports(tiny_dataset, tmp_path, capsys):
 
 
 def test_adapt_linear_on_enough_samples(tmp_path, capsys):
+    from meshtwin.adapt.linear import LinearAdaptation
     from meshtwin.synth.generate import generate_scenario
     from meshtwin.synth.scenario import scenario_from_dict
     from tests.conftest import TINY
@@ -104,3 +105,11 @@ def test_adapt_linear_on_enough_samples(tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["fit"]["loss_final"] < summary["fit"]["loss_identity"]
     assert (out / "adaptation.npz").is_file() and (out / "example_profiles.png").is_file()
+    beams = tmp_path / "ad_beams"
+    argv[argv.index("ridge")] = "beams"
+    argv[-1] = str(beams)
+    assert main(argv) == 0
+    assert "linear map (beams) on 12 samples: beam-power MSE" in capsys.readouterr().out
+    summary = json.loads((beams / "summary.json").read_text())
+    assert summary["fit"]["ridge"] in summary["fit"]["ridge_grid"]
+    assert LinearAdaptation.load(beams / "adaptation").method == "beam_ridge"
