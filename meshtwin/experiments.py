@@ -428,13 +428,14 @@ def run_benchmark(
                     )
                 ]
         cal_prof = np.stack([prof[k] for k in cal_keys])
-        if adapt in cfg.methods:
-            from meshtwin.adapt.linear import fit_linear
+        from meshtwin.adapt.linear import fit_beam_linear, fit_linear
 
-            rankings[adapt] = []
+        for key in (adapt, beams):
+            if key not in cfg.methods:
+                continue
             t0 = time.perf_counter()
-            for seed in range(cfg.seeds):
-                fit = fit_linear(
+            fits = [
+                fit_linear(
                     cal_prof,
                     meas_cal,
                     "sgd",
@@ -442,33 +443,28 @@ def run_benchmark(
                     epochs=cfg.sgd_epochs,
                     seed=seed,
                 )
-                rankings[adapt].append(from_profiles(fit.apply(test_prof)))
-            last_fit[mode] = fit
-            totals[adapt] = time.perf_counter() - t0
-            times[adapt] = totals[adapt] / (cfg.seeds * len(test_keys))
-            log(
-                f"{adapt}: M fitted on {fit.summary['samples']} calibration samples "
-                f"(MSE {fit.summary['loss_identity']:.4f} -> {fit.summary['loss_final']:.4f})"
-            )
-        if beams in cfg.methods:
-            from meshtwin.adapt.linear import fit_beam_linear
-
-            rankings[beams] = []
-            t0 = time.perf_counter()
-            chosen = []
-            for seed in range(cfg.seeds):
-                fit = fit_beam_linear(
+                if key == adapt
+                else fit_beam_linear(
                     cal_prof, powers_cal, l2.patterns, config={"mode": mode}, seed=seed
                 )
-                chosen.append(fit.summary["ridge"])
-                rankings[beams].append(from_profiles(fit.apply(test_prof)))
-            totals[beams] = time.perf_counter() - t0
-            times[beams] = totals[beams] / (cfg.seeds * len(test_keys))
+                for seed in range(cfg.seeds)
+            ]
+            rankings[key] = [from_profiles(f.apply(test_prof)) for f in fits]
+            totals[key] = time.perf_counter() - t0
+            times[key] = totals[key] / (cfg.seeds * len(test_keys))
+            fit = fits[-1]
+            how = (
+                ""
+                if key == adapt
+                else f", ridge {[f.summary['ridge'] for f in fits]} by cross-validation"
+            )
             log(
-                f"{beams}: M fitted on {fit.summary['samples']} calibration samples, ridge "
-                f"{chosen} by cross-validation (beam MSE {fit.summary['loss_identity']:.4f} -> "
+                f"{key}: M fitted on {fit.summary['samples']} calibration samples{how} "
+                f"({'' if key == adapt else 'beam '}MSE {fit.summary['loss_identity']:.4f} -> "
                 f"{fit.summary['loss_final']:.4f})"
             )
+            if key == adapt:
+                last_fit[mode] = fit
     if "dt_mesh_calibrated" in cfg.methods:
         from meshtwin.adapt.materials import CalibrationSample, fit_materials
         from meshtwin.propagation.sionna_mesh import MeshConfig, MeshSimulator

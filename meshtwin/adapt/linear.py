@@ -149,14 +149,21 @@ def _check(twin_profiles: ArrayLike, measured_profiles: ArrayLike):
             )
     if x.shape[0] != y.shape[0]:
         raise CalibrationError(f"{x.shape[0]} twin profiles but {y.shape[0]} measured profiles")
+    ok = _usable(x, y, "profiles")
+    return normalise_profiles(x[ok]), normalise_profiles(y[ok]), int((~ok).sum())
+
+
+def _usable(x: NDArray, y: NDArray, what: str) -> NDArray:
+    """Rows (num_samples,) bool where both x and y are finite and not all zero; raise when fewer
+    than :data:`MIN_CALIBRATION_SAMPLES` remain (``what`` names the skipped kind in the error)."""
     ok = np.all(np.isfinite(x), axis=1) & np.all(np.isfinite(y), axis=1)
     ok &= (np.abs(x).max(axis=1) > 0) & (np.abs(y).max(axis=1) > 0)
     if ok.sum() < MIN_CALIBRATION_SAMPLES:
         raise CalibrationError(
             f"only {int(ok.sum())} usable calibration samples (of {x.shape[0]}; samples with NaN "
-            f"or all-zero profiles are skipped); at least {MIN_CALIBRATION_SAMPLES} are needed"
+            f"or all-zero {what} are skipped); at least {MIN_CALIBRATION_SAMPLES} are needed"
         )
-    return normalise_profiles(x[ok]), normalise_profiles(y[ok]), int((~ok).sum())
+    return ok
 
 
 def fit_linear(
@@ -338,14 +345,7 @@ def fit_beam_linear(
         )
     if np.any(y < 0):
         raise CalibrationError("measured_powers must be linear powers >= 0")
-    ok = np.all(np.isfinite(x), axis=1) & np.all(np.isfinite(y), axis=1)
-    ok &= (np.abs(x).max(axis=1) > 0) & (np.nan_to_num(y).max(axis=1) > 0)
-    if ok.sum() < MIN_CALIBRATION_SAMPLES:
-        raise CalibrationError(
-            f"only {int(ok.sum())} usable calibration samples (of {x.shape[0]}; samples with NaN "
-            f"or all-zero profiles or powers are skipped); at least {MIN_CALIBRATION_SAMPLES} "
-            "are needed"
-        )
+    ok = _usable(x, y, "profiles or powers")
     if int(folds) < 2:
         raise ValueError(f"folds must be >= 2, got {folds}")
     xs, ys = normalise_profiles(x[ok]), normalise_profiles(y[ok])
