@@ -16,7 +16,7 @@ import time
 
 from tqdm import tqdm
 
-from meshtwin.experiments import METHODS, BenchmarkConfig, run_benchmark, scenario_files
+from meshtwin.benchmark import BenchmarkConfig, method_names, run_benchmark, scenario_files
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -49,7 +49,7 @@ def main(argv=None) -> int:
         help="end-to-end network input size (224x128)",
     )
     p.add_argument("--e2e-epochs", type=int, default=15)
-    p.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
+    p.add_argument("--methods", nargs="+", choices=method_names(), default=list(method_names()))
     p.add_argument(
         "--ground-truth-rays",
         type=int,

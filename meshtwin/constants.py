@@ -8,7 +8,11 @@ Sources are abbreviated as follows:
   (``shared/notes/deepsense6g-format.md``).
 * [NIMA]   NIMA TR8350.2, "World Geodetic System 1984", 3rd ed. (2000), Table 3.1.
 * [38.901] 3GPP TR 38.901 V17.0.0, Table 7.3-1 (antenna element radiation pattern).
+* [DSM]    DeepSense 6G testbed codebook measurements (anechoic chamber, 60 GHz, 64 beams);
+           see docs/codebook.md for how the published values were read.
 * [SI]     SI brochure, 9th ed. (2019): exact defining constant.
+* [TV]     torchvision ImageNet classification references (``transforms.Normalize``), the
+  input normalisation of ImageNet-pretrained networks.
 """
 
 from __future__ import annotations
@@ -59,6 +63,32 @@ CODEBOOK_SPAN_DEG: tuple[float, float] = (-50.0, 50.0)
 #: adjacent L1 beams, 16.7 deg apart, cross 1.2 dB below their peaks, so the 6 beams cover the span.
 L1_SUBARRAY_ELEMENTS: int = 4
 
+# --- DeepSense-like L2 codebook (meshtwin.beams.hardware) -------------------------------------
+# Read from public anechoic-chamber measurements of the DeepSense 6G testbed's built-in 64-beam
+# codebook (16-element 60 GHz phased array, Testbed 1; the scenarios 31-34 testbed uses the same
+# array family), values read as power. [DSM] How they were read: docs/codebook.md.
+
+#: Steering span of beams 1..62 (0-based; beams 0 and 63 are degenerate) [deg], (min, max), in
+#: the measurement frame; its offset of about 4 deg to the array frame is not corrected. [DSM]
+DEEPSENSE_STEERING_SPAN_DEG: tuple[float, float] = (-49.0, 35.0)
+
+#: Half-power beamwidth of the beams at the centre of the span [deg]. [DSM: 9-10 deg]
+DEEPSENSE_CENTRE_HPBW_DEG: float = 9.5
+
+#: Half-power beamwidth of the outermost regular beams [deg]. [DSM: 24-28 deg]
+DEEPSENSE_EDGE_HPBW_DEG: float = 26.0
+
+#: Peak-gain roll-off from the centre of the span to its ends [dB]. [DSM: within about 2 dB]
+DEEPSENSE_PEAK_ROLLOFF_DB: float = 2.0
+
+#: Peak gains of the two degenerate edge beams (0-based 0 and 63) relative to the best beam [dB].
+#: [DSM: 8.6 and 10.8 dB below the best, no clean main lobe]
+DEEPSENSE_EDGE_BEAM_PEAKS_DB: tuple[float, float] = (-8.6, -10.8)
+
+#: Seed of the degenerate edge beams' fixed pseudo-random phases (any fixed value; a constant so
+#: every run builds the same codebook).
+DEEPSENSE_EDGE_BEAM_SEED: int = 64
+
 # --- Angular grid -------------------------------------------------------------------------------
 
 #: Number of one-degree azimuth bins of the angular power profile. [paper: N_angles = 180]
@@ -92,6 +122,16 @@ IMAGE_HEIGHT_PX: int = 540
 
 #: Camera horizontal field of view [deg]. [paper; not confirmed by a public DeepSense file]
 CAMERA_HFOV_DEG: float = 110.0
+
+# --- Image normalisation ------------------------------------------------------------------------
+
+#: ImageNet channel mean (R, G, B) of images scaled to [0, 1] (dimensionless). The usual input
+#: normalisation (pixel / 255 - mean) / std of ImageNet-pretrained networks: Depth Anything V2,
+#: PixelFormer, most segmenters, ResNets; SAM uses the same on 0-255. [TV]
+IMAGENET_MEAN: tuple[float, float, float] = (0.485, 0.456, 0.406)
+
+#: ImageNet channel standard deviation (R, G, B) of images scaled to [0, 1] (dimensionless). [TV]
+IMAGENET_STD: tuple[float, float, float] = (0.229, 0.224, 0.225)
 
 # --- Point-reflector twin -----------------------------------------------------------------------
 

@@ -41,18 +41,34 @@ def explain_sample(
         Paths drawn on the map.
     """
     from meshtwin._plot import pyplot, save_figure
-    from meshtwin.beams import angle_grid_deg
-    from meshtwin.classes import CLASS_COLOURS
 
     plt = pyplot()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    cam = twin.camera
     fig, (ax_img, ax_prof) = plt.subplots(
         2, 1, figsize=(8, 7), dpi=110, gridspec_kw={"height_ratios": [1.1, 1]}
     )
-    ax_img.imshow(image_rgb)
-    ax_img.set_axis_off()
+    _draw_image_panel(ax_img, twin, image_rgb, title)
+    _draw_profile_panel(ax_prof, twin, profiles)
+    fig.tight_layout()
+    path1 = out / "explain.png"
+    save_figure(fig, path1)
+
+    fig, ax = plt.subplots(figsize=(6, 6), dpi=110)
+    _draw_map(ax, twin, mesh_result, num_paths)
+    fig.tight_layout()
+    path2 = out / "explain_map.png"
+    save_figure(fig, path2)
+    return path1, path2
+
+
+def _draw_image_panel(ax, twin, image_rgb: np.ndarray, title: str) -> None:
+    """The camera image with every point reflector (and the UE) marked at its image column."""
+    from meshtwin.classes import CLASS_COLOURS
+
+    cam = twin.camera
+    ax.imshow(image_rgb)
+    ax.set_axis_off()
     for o in twin.objects:
         if o.reflector is None and not o.is_ue:
             continue
@@ -61,9 +77,9 @@ def explain_sample(
         if not front[0]:
             continue
         colour = CLASS_COLOURS[o.class_name]
-        ax_img.axvline(uv[0, 0], color=colour, lw=1.2, alpha=0.9)
+        ax.axvline(uv[0, 0], color=colour, lw=1.2, alpha=0.9)
         label = "UE" if o.is_ue else f"{o.class_name} gamma={o.reflector.reflectance:g}"
-        ax_img.text(
+        ax.text(
             uv[0, 0],
             12,
             label,
@@ -73,17 +89,22 @@ def explain_sample(
             va="top",
             bbox={"facecolor": colour, "alpha": 0.7, "pad": 1, "lw": 0},
         )
-    ax_img.set_title(
-        title or "camera image with the twin's reflectors at their azimuths", fontsize=9
-    )
+    ax.set_title(title or "camera image with the twin's reflectors at their azimuths", fontsize=9)
+
+
+def _draw_profile_panel(ax, twin, profiles: dict) -> None:
+    """The profiles (unit peak) on one axis, with the reflectors' and the UE's azimuths."""
+    from meshtwin.beams import angle_grid_deg
+    from meshtwin.classes import CLASS_COLOURS
+
     grid = angle_grid_deg()
     for label, prof in profiles.items():
         p = np.asarray(prof, dtype=float)
         peak = np.max(np.abs(p)) if np.all(np.isfinite(p)) else 0.0
-        ax_prof.plot(grid, p / peak if peak > 0 else p, label=label)
+        ax.plot(grid, p / peak if peak > 0 else p, label=label)
     for o in twin.objects:
         if o.reflector is not None:
-            ax_prof.axvline(
+            ax.axvline(
                 o.reflector.azimuth_deg,
                 color=CLASS_COLOURS[o.class_name],
                 lw=0.8,
@@ -91,18 +112,19 @@ def explain_sample(
                 alpha=0.8,
             )
     ue_az = float(twin.bs.azimuth_deg(twin.ue_position_m[None])[0])
-    ax_prof.axvline(ue_az, color="k", lw=1.0, ls="--", label="UE (GPS)")
+    ax.axvline(ue_az, color="k", lw=1.0, ls="--", label="UE (GPS)")
     # image left is +azimuth: flip the axis so the profile lines up with the image above
-    ax_prof.set_xlim(89, -90)
-    ax_prof.set_xlabel("azimuth from boresight [deg] (left of the image = positive)")
-    ax_prof.set_ylabel("profile / peak")
-    ax_prof.grid(alpha=0.3)
-    ax_prof.legend(fontsize=7, ncol=3)
-    fig.tight_layout()
-    path1 = out / "explain.png"
-    save_figure(fig, path1)
+    ax.set_xlim(89, -90)
+    ax.set_xlabel("azimuth from boresight [deg] (left of the image = positive)")
+    ax.set_ylabel("profile / peak")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=3)
 
-    fig, ax = plt.subplots(figsize=(6, 6), dpi=110)
+
+def _draw_map(ax, twin, mesh_result, num_paths: int) -> None:
+    """Top-down map of the twin: object points, BS, UE and the strongest mesh-mode paths."""
+    from meshtwin.classes import CLASS_COLOURS
+
     for o in twin.objects:
         pts = o.points_m[:: max(1, len(o.points_m) // 400)]
         ax.scatter(pts[:, 0], pts[:, 1], s=2, color=CLASS_COLOURS[o.class_name], label=o.class_name)
@@ -111,25 +133,7 @@ def explain_sample(
     ue = twin.ue_position_m
     ax.plot(ue[0], ue[1], "r*", ms=12, label="UE")
     if mesh_result is not None and mesh_result.num_paths:
-        order = np.argsort(-mesh_result.path_power)[:num_paths]
-        p_max = mesh_result.path_power[order[0]]
-        for i in order:
-            az = np.radians(mesh_result.path_azimuth_deg[i])
-            d_bs = twin.bs.rotation @ np.array([np.cos(az), np.sin(az), 0.0])
-            length = min(mesh_result.path_delay_s[i] * 299_792_458.0, 80.0) * 0.6
-            rel = 10 * np.log10(mesh_result.path_power[i] / p_max)
-            ax.plot(
-                [bs[0], bs[0] + d_bs[0] * length],
-                [bs[1], bs[1] + d_bs[1] * length],
-                lw=max(0.5, 3 + rel / 5),
-                alpha=0.7,
-            )
-            ax.text(
-                bs[0] + d_bs[0] * length,
-                bs[1] + d_bs[1] * length,
-                f"{mesh_result.path_kind[i]} {mesh_result.path_object[i]} {rel:.0f} dB",
-                fontsize=6,
-            )
+        _draw_paths(ax, twin, mesh_result, num_paths)
     handles, labels = ax.get_legend_handles_labels()
     uniq = dict(zip(labels, handles, strict=True))
     ax.legend(uniq.values(), uniq.keys(), fontsize=7, markerscale=3)
@@ -138,7 +142,27 @@ def explain_sample(
     ax.set_aspect("equal")
     ax.grid(alpha=0.3)
     ax.set_title("top-down map of the twin with the strongest mesh-mode paths", fontsize=9)
-    fig.tight_layout()
-    path2 = out / "explain_map.png"
-    save_figure(fig, path2)
-    return path1, path2
+
+
+def _draw_paths(ax, twin, mesh_result, num_paths: int) -> None:
+    """The ``num_paths`` strongest paths as arrival directions from the BS, labelled in dB."""
+    bs = twin.bs.position_m
+    order = np.argsort(-mesh_result.path_power)[:num_paths]
+    p_max = mesh_result.path_power[order[0]]
+    for i in order:
+        az = np.radians(mesh_result.path_azimuth_deg[i])
+        d_bs = twin.bs.rotation @ np.array([np.cos(az), np.sin(az), 0.0])
+        length = min(mesh_result.path_delay_s[i] * 299_792_458.0, 80.0) * 0.6
+        rel = 10 * np.log10(mesh_result.path_power[i] / p_max)
+        ax.plot(
+            [bs[0], bs[0] + d_bs[0] * length],
+            [bs[1], bs[1] + d_bs[1] * length],
+            lw=max(0.5, 3 + rel / 5),
+            alpha=0.7,
+        )
+        ax.text(
+            bs[0] + d_bs[0] * length,
+            bs[1] + d_bs[1] * length,
+            f"{mesh_result.path_kind[i]} {mesh_result.path_object[i]} {rel:.0f} dB",
+            fontsize=6,
+        )

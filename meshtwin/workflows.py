@@ -1,12 +1,14 @@
 """Glue between files and stages for the command line: pick a sample or a photo, load the site,
-read and check the image, and run the chosen perception backend.
+read and check the image, run the chosen perception backend, and build and save a twin.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -15,18 +17,55 @@ from PIL import Image, UnidentifiedImageError
 from meshtwin.data.site import Site, load_site
 from meshtwin.perception.base import PerceptionError, PerceptionResult
 
+if TYPE_CHECKING:
+    from meshtwin.reconstruct.meshing import MeshConfig
+    from meshtwin.twin import DigitalTwin
+
 __all__ = [
     "BuildError",
     "BuildInputs",
+    "BuiltTwin",
+    "OnnxModelFiles",
+    "build_and_save",
     "codebooks_of_twin",
     "perceive",
     "read_image",
     "twin_for_sample",
 ]
 
+PathLike = str | os.PathLike[str]
+
 
 class BuildError(ValueError):
     """The inputs of a build are inconsistent or unreadable (the message says which)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class OnnxModelFiles:
+    """The model files of the ``onnx`` perception backend.
+
+    Attributes
+    ----------
+    depth_model : str or PathLike
+        ONNX depth model.
+    depth_kind : {"relative", "metric"}
+        ``"relative"``: relative inverse depth (Depth Anything V2), scaled with the ground plane;
+        ``"metric"``: metric depth in metres (PixelFormer-like).
+    detector : str or PathLike or None
+        ONNX YOLOv8/YOLO11 detector or ``-seg`` export; None: no detector.
+    segmenter : tuple of str or PathLike, or None
+        Segment Anything (encoder, decoder) ONNX files, prompted with the detections; must be
+        two files and needs ``detector``. None: no segmenter.
+    semantic : str or PathLike or None
+        ONNX semantic segmentation model for the classes COCO lacks (tree, pole, building);
+        None: geometric rules are used instead.
+    """
+
+    depth_model: PathLike
+    depth_kind: str = "relative"
+    detector: PathLike | None = None
+    segmenter: tuple[PathLike, ...] | None = None
+    semantic: PathLike | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,6 +87,28 @@ class BuildInputs:
     site: Site
     ue_latlon_deg: NDArray
     source: dict
+    timings_s: dict
+
+
+@dataclasses.dataclass(frozen=True)
+class BuiltTwin:
+    """A twin built from :class:`BuildInputs` and written to a folder.
+
+    Attributes
+    ----------
+    twin : DigitalTwin
+    summary : dict
+        :meth:`DigitalTwin.summary` of the twin.
+    warnings : tuple of str
+        Messages of the warnings raised while building (UE not seen, meshes skipped, ...).
+    timings_s : dict
+        Seconds per stage: ``load`` and ``perception`` (from the inputs), the builder's own
+        stages, and ``export`` (writing the folder).
+    """
+
+    twin: DigitalTwin
+    summary: dict
+    warnings: tuple[str, ...]
     timings_s: dict
 
 
@@ -75,70 +136,117 @@ def read_image(path: str | Path, site: Site) -> NDArray:
     return rgb
 
 
-def _onnx_perception(args, site: Site):
-    """The ``onnx`` backend from the model files named on the command line."""
-    from meshtwin.perception import onnx_backend as ob
+def _onnx_perception(models: OnnxModelFiles | None, site: Site):
+    """The ``onnx`` backend from the given model files."""
+    from meshtwin.perception import onnx as ob
 
-    if not args.depth_model:
+    if models is None or not models.depth_model:
         raise BuildError("--perception onnx needs --depth-model F (an ONNX depth model)")
-    depth = ob.DepthModel(args.depth_model, kind=args.depth_kind)
-    detector = ob.YoloDetector(args.detector) if args.detector else None
+    depth = ob.DepthModel(models.depth_model, kind=models.depth_kind)
+    detector = ob.YoloDetector(models.detector) if models.detector else None
     segmenter = None
-    if args.segmenter:
-        parts = args.segmenter.split(",")
-        if len(parts) != 2:
-            raise BuildError(
-                f"--segmenter expects ENCODER,DECODER (two ONNX files), got {args.segmenter!r}"
-            )
+    if models.segmenter:
+        if len(models.segmenter) != 2:
+            given = ",".join(str(f) for f in models.segmenter)
+            raise BuildError(f"--segmenter expects ENCODER,DECODER (two ONNX files), got {given!r}")
         if detector is None:
             raise BuildError("--segmenter is prompted with detections: give --detector too")
-        segmenter = ob.SamSegmenter(parts[0], parts[1])
-    semantic = ob.SemanticModel(args.semantic) if args.semantic else None
+        segmenter = ob.SamSegmenter(models.segmenter[0], models.segmenter[1])
+    semantic = ob.SemanticModel(models.semantic) if models.semantic else None
     return ob.OnnxPerception(depth, detector, segmenter, semantic, camera=site.camera)
 
 
-def perceive(args) -> BuildInputs:
-    """Resolve ``meshtwin build``'s arguments and run perception.
+def perceive(
+    *,
+    dataset: PathLike | None = None,
+    index: int | None = None,
+    image: PathLike | None = None,
+    ue_gps: tuple[float, float] | None = None,
+    site: PathLike | None = None,
+    perception: str | None = None,
+    noise: str = "mild",
+    seed: int = 0,
+    models: OnnxModelFiles | None = None,
+) -> BuildInputs:
+    """Resolve a dataset sample or a single photo and run perception on it.
 
-    ``args`` has the attributes of the ``build`` sub-command (dataset, index, image, ue_gps, site,
-    perception, noise, seed, depth_model, depth_kind, detector, segmenter, semantic).
+    Give either ``dataset`` and ``index`` (a sample), or ``image``, ``ue_gps`` and ``site``
+    (a photo).
+
+    Parameters
+    ----------
+    dataset : str or PathLike, optional
+        DeepSense-layout scenario folder (real or synthetic).
+    index : int, optional
+        Sample index of ``dataset`` (a value of its CSV's ``index`` column).
+    image : str or PathLike, optional
+        A single photo instead of a dataset sample; its size must match the site's camera.
+    ue_gps : (float, float), optional
+        UE GPS fix (latitude, longitude) of ``image`` [deg].
+    site : str or PathLike, optional
+        Site file; required with ``image``, default ``dataset/site.json``.
+    perception : {"oracle", "noisy", "onnx"}, optional
+        Backend; default ``"oracle"`` for a sample, ``"onnx"`` for a photo. ``oracle`` and
+        ``noisy`` read the ground-truth sidecars of synthetic data.
+    noise : str
+        Noise preset of the ``noisy`` backend: ``"clean"``, ``"mild"`` or ``"harsh"``.
+    seed : int
+        Seed of the ``noisy`` backend.
+    models : OnnxModelFiles, optional
+        Model files of the ``onnx`` backend (required by it).
+
+    Returns
+    -------
+    BuildInputs
+
+    Raises
+    ------
+    BuildError
+        Inconsistent or unreadable inputs, or a perception failure.
     """
     t0 = time.perf_counter()
-    if (args.dataset is None) == (args.image is None):
+    if (dataset is None) == (image is None):
         raise BuildError(
             "give either DATASET_DIR with --index, or --image with --ue-gps and --site"
         )
     try:
-        if args.image is not None:
-            return _perceive_photo(args, t0)
-        return _perceive_sample(args, t0)
+        if image is not None:
+            return _perceive_photo(image, ue_gps, site, perception, models, t0)
+        return _perceive_sample(dataset, index, site, perception, noise, seed, models, t0)
     except PerceptionError as err:
         raise BuildError(str(err)) from None
 
 
-def _perceive_photo(args, t0: float) -> BuildInputs:
-    if args.ue_gps is None or args.site is None:
+def _perceive_photo(
+    image: PathLike,
+    ue_gps: tuple[float, float] | None,
+    site_file: PathLike | None,
+    perception: str | None,
+    models: OnnxModelFiles | None,
+    t0: float,
+) -> BuildInputs:
+    if ue_gps is None or site_file is None:
         raise BuildError("--image needs --ue-gps LAT,LON and --site SITE_FILE")
-    backend = args.perception or "onnx"
+    backend = perception or "onnx"
     if backend != "onnx":
         raise BuildError(
             f"--perception {backend} needs the ground-truth sidecars of a synthetic dataset "
             "sample; a single photo needs --perception onnx"
         )
-    site = load_site(args.site)
-    rgb = read_image(args.image, site)
+    site = load_site(site_file)
+    rgb = read_image(image, site)
     t1 = time.perf_counter()
-    perception = _onnx_perception(args, site).run(rgb)
+    result = _onnx_perception(models, site).run(rgb)
     t2 = time.perf_counter()
     source = {
-        "image": str(Path(args.image).resolve()),
+        "image": str(Path(image).resolve()),
         "perception": "onnx",
         "site": site.to_dict(),
     }
     return BuildInputs(
-        perception,
+        result,
         site,
-        np.asarray(args.ue_gps, dtype=np.float64),
+        np.asarray(ue_gps, dtype=np.float64),
         source,
         {"load": t1 - t0, "perception": t2 - t1},
     )
@@ -155,48 +263,102 @@ def _sidecar_perception(ds, row: int, backend: str, noise: str, seed: int, shape
     return noisy_perception(ds.sidecar_paths[row], noise, seed, shape)
 
 
-def _perceive_sample(args, t0: float) -> BuildInputs:
+def _perceive_sample(
+    dataset: PathLike,
+    index: int | None,
+    site_file: PathLike | None,
+    perception: str | None,
+    noise: str,
+    seed: int,
+    models: OnnxModelFiles | None,
+    t0: float,
+) -> BuildInputs:
     from meshtwin.data import read_dataset
 
-    if args.index is None:
+    if index is None:
         raise BuildError("DATASET_DIR needs --index I (a value of the CSV's 'index' column)")
-    site = load_site(args.site) if args.site else None
-    ds = read_dataset(args.dataset, site=site)
+    site = load_site(site_file) if site_file else None
+    ds = read_dataset(dataset, site=site)
     if ds.site is None:
         raise BuildError(
-            f"{args.dataset}: no site.json; real DeepSense data has no BS heading or camera "
+            f"{dataset}: no site.json; real DeepSense data has no BS heading or camera "
             "calibration, give them with --site SITE_FILE"
         )
-    rows = np.nonzero(ds.index == args.index)[0]
+    rows = np.nonzero(ds.index == index)[0]
     if rows.size == 0:
         raise BuildError(
-            f"{args.dataset}: no sample with index {args.index} "
+            f"{dataset}: no sample with index {index} "
             f"(indices run from {int(ds.index.min())} to {int(ds.index.max())})"
         )
     row = int(rows[0])
     sample = ds[row]
     rgb = read_image(sample.image_path, ds.site)
     t1 = time.perf_counter()
-    backend = args.perception or "oracle"
+    backend = perception or "oracle"
     shape = rgb.shape[:2]
     if backend in ("oracle", "noisy"):
-        perception = _sidecar_perception(ds, row, backend, args.noise, args.seed, shape)
+        result = _sidecar_perception(ds, row, backend, noise, seed, shape)
     else:
-        perception = _onnx_perception(args, ds.site).run(rgb)
+        result = _onnx_perception(models, ds.site).run(rgb)
     t2 = time.perf_counter()
     source = {
-        "dataset": str(Path(args.dataset).resolve()),
-        "index": int(args.index),
-        "perception": backend if backend != "noisy" else f"noisy:{args.noise}",
+        "dataset": str(Path(dataset).resolve()),
+        "index": int(index),
+        "perception": backend if backend != "noisy" else f"noisy:{noise}",
         "site": ds.site.to_dict(),
     }
     return BuildInputs(
-        perception,
+        result,
         ds.site,
         np.asarray(sample.ue_latlon_deg).reshape(-1, 2)[-1],
         source,
         {"load": t1 - t0, "perception": t2 - t1},
     )
+
+
+def build_and_save(
+    inputs: BuildInputs, out_dir: PathLike, mesh_config: MeshConfig | None = None
+) -> BuiltTwin:
+    """Build the twin of perceived inputs and write it into a folder.
+
+    Parameters
+    ----------
+    inputs : BuildInputs
+        From :func:`perceive`.
+    out_dir : str or PathLike
+        Folder to write (replaced as a whole): ``twin.json``, ``twin.glb``, ``points.npz``,
+        ``meshes/*.ply`` and ``sionna/scene.xml``.
+    mesh_config : meshtwin.reconstruct.meshing.MeshConfig, optional
+        Meshing method, solids and triangle budget; default the builder's.
+
+    Returns
+    -------
+    BuiltTwin
+        Every warning raised while building is recorded there (not shown).
+    """
+    import warnings
+
+    from meshtwin.reconstruct.build import build_twin
+    from meshtwin.twin import TwinWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", TwinWarning)
+        twin = build_twin(
+            inputs.perception,
+            inputs.site.camera,
+            inputs.site.bs,
+            inputs.site.bs_latlon_deg,
+            inputs.ue_latlon_deg,
+            inputs.site.ue_antenna_height_m,
+            mesh_config,
+            source=inputs.source,
+        )
+    t_build = time.perf_counter()
+    twin.save(out_dir)
+    t_end = time.perf_counter()
+    summary = twin.summary()
+    timings = dict(inputs.timings_s, **summary["timings_s"], export=t_end - t_build)
+    return BuiltTwin(twin, summary, tuple(str(w.message) for w in caught), timings)
 
 
 def twin_for_sample(
@@ -205,6 +367,23 @@ def twin_for_sample(
     """Build the twin of one dataset row (synthetic data: oracle or noisy perception).
 
     Warnings of the build (UE not seen, skipped meshes) are recorded in ``twin.info`` only.
+
+    Parameters
+    ----------
+    ds : meshtwin.data.Dataset
+        A synthetic dataset with its site (ground-truth sidecars).
+    row : int
+        Row of ``ds`` (0-based position, not the CSV's ``index``).
+    perception : {"oracle", "noisy"}
+    noise : str
+        Noise preset of the ``noisy`` backend: ``"clean"``, ``"mild"`` or ``"harsh"``.
+    seed : int
+        Base seed of the ``noisy`` backend; the row's sample index is added to it.
+    mesh_config : meshtwin.reconstruct.meshing.MeshConfig, optional
+
+    Returns
+    -------
+    DigitalTwin
     """
     import warnings
 
@@ -237,7 +416,24 @@ def twin_for_sample(
 
 
 def codebooks_of_twin(twin, site_file: str | None = None):
-    """The (L2, L1) codebooks a twin was built for: from its recorded site, or a site file."""
+    """The (L2, L1) codebooks a twin was built for: from its recorded site, or a site file.
+
+    Parameters
+    ----------
+    twin : DigitalTwin
+    site_file : str, optional
+        Site file whose codebooks replace the ones the twin recorded.
+
+    Returns
+    -------
+    (Codebook, Codebook)
+        The L2 and L1 codebooks (64 and 6 beams by default).
+
+    Raises
+    ------
+    BuildError
+        The twin records no site and no site file is given.
+    """
     from meshtwin.data.site import site_from_dict
 
     if site_file is not None:

@@ -17,14 +17,15 @@ Training follows the paper: mean-squared-error loss and Adam with a learning rat
 loss is the mean over the batch *and* the 180 bins, i.e. the paper's Eq. 3 divided by 180; Adam is
 invariant to that constant factor (up to its epsilon).
 
-The ResNet-18 is defined here (torchvision is not a dependency) and **randomly initialised**: no
-ImageNet weights can be downloaded in this project's environment. The images are still normalised
-with the ImageNet mean and standard deviation (:func:`prepare_images`), the usual input convention.
+The ResNet-18 is defined in this package (torchvision is not a dependency) and **randomly
+initialised**: no ImageNet weights can be downloaded in this project's environment. The images are
+still normalised with the ImageNet mean and standard deviation (:func:`prepare_images`), the usual
+input convention.
 
 PyTorch is an optional dependency (the ``e2e`` extra). This module imports without it; the torch
-classes (:class:`ResNet18`, :class:`BasicBlock`, :class:`EndToEndNet`) are built on first access
-and training, prediction and loading raise an :class:`ImportError` naming the extra when torch is
-missing.
+classes (:class:`ResNet18`, :class:`BasicBlock`, :class:`EndToEndNet`, defined in
+:mod:`meshtwin.baselines._e2e_net`) are imported on first access, and training, prediction and
+loading raise an :class:`ImportError` naming the extra when torch is missing.
 """
 
 from __future__ import annotations
@@ -43,13 +44,19 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from meshtwin._io import atomic_write
+from meshtwin.baselines._e2e_checks import (
+    MIN_IMAGE_SIDE_PX,  # noqa: F401 - re-exported
+    _check_azimuth,
+    _check_image_size,
+    _check_images,
+)
 from meshtwin.beams.array import angle_grid_deg
-from meshtwin.constants import NUM_ANGLE_BINS
+from meshtwin.constants import IMAGENET_MEAN, IMAGENET_STD, NUM_ANGLE_BINS
 
 __all__ = [
     "IMAGENET_MEAN",
     "IMAGENET_STD",
-    "BasicBlock",  # noqa: F822 - torch classes, built on first access by __getattr__
+    "BasicBlock",  # noqa: F822 - torch classes, imported on first access by __getattr__
     "E2EConfig",
     "E2EModel",
     "EndToEndNet",  # noqa: F822
@@ -58,13 +65,6 @@ __all__ = [
     "prepare_images",
     "train_end_to_end",
 ]
-
-#: ImageNet channel means and standard deviations (RGB, on images scaled to [0, 1]).
-IMAGENET_MEAN = (0.485, 0.456, 0.406)
-IMAGENET_STD = (0.229, 0.224, 0.225)
-
-#: Smallest accepted image side [px]: ResNet-18 downsamples by 32.
-MIN_IMAGE_SIDE_PX = 32
 
 _FORMAT = "meshtwin.e2e/1"
 _TORCH_CLASSES = ("BasicBlock", "ResNet18", "EndToEndNet")
@@ -91,148 +91,10 @@ def _import_torch():
 
 @functools.cache
 def _torch_classes() -> dict[str, type]:
-    torch = _import_torch()
-    nn = torch.nn
+    _import_torch()  # the ImportError naming the 'e2e' extra when torch is missing
+    from meshtwin.baselines import _e2e_net
 
-    class BasicBlock(nn.Module):
-        """ResNet basic block: two 3x3 convolutions with BatchNorm and an identity shortcut."""
-
-        expansion = 1
-
-        def __init__(self, in_channels: int, channels: int, stride: int = 1):
-            super().__init__()
-            self.conv1 = nn.Conv2d(in_channels, channels, 3, stride, 1, bias=False)
-            self.bn1 = nn.BatchNorm2d(channels)
-            self.relu = nn.ReLU(inplace=True)
-            self.conv2 = nn.Conv2d(channels, channels, 3, 1, 1, bias=False)
-            self.bn2 = nn.BatchNorm2d(channels)
-            self.downsample = None
-            if stride != 1 or in_channels != channels:
-                self.downsample = nn.Sequential(
-                    nn.Conv2d(in_channels, channels, 1, stride, bias=False),
-                    nn.BatchNorm2d(channels),
-                )
-
-        def forward(self, x):
-            identity = x if self.downsample is None else self.downsample(x)
-            out = self.relu(self.bn1(self.conv1(x)))
-            out = self.bn2(self.conv2(out))
-            return self.relu(out + identity)
-
-    class ResNet18(nn.Module):
-        """ResNet-18 (He et al. 2016), defined here because torchvision is not a dependency.
-
-        7x7/2 stem convolution, BatchNorm, ReLU, 3x3/2 max pooling, four stages of two
-        :class:`BasicBlock` each with 64, 128, 256 and 512 channels (stride 2 from the second
-        stage on), global average pooling and a fully connected head to ``num_outputs``. With
-        ``num_outputs=1000`` it has the 11,689,512 parameters of torchvision's ``resnet18``.
-
-        The weights are **randomly initialised** (Kaiming-normal convolutions, BatchNorm at
-        weight 1 and bias 0, the default linear initialisation): no pretrained (ImageNet)
-        weights can be downloaded here. Any input of at least 32 x 32 pixels works thanks to the
-        global pooling.
-
-        Parameters
-        ----------
-        num_outputs : int
-            Size of the final fully connected layer (180 for the angular profile).
-        in_channels : int
-            Input channels (3 for RGB).
-        """
-
-        def __init__(self, num_outputs: int = NUM_ANGLE_BINS, in_channels: int = 3):
-            super().__init__()
-            self.conv1 = nn.Conv2d(in_channels, 64, 7, 2, 3, bias=False)
-            self.bn1 = nn.BatchNorm2d(64)
-            self.relu = nn.ReLU(inplace=True)
-            self.maxpool = nn.MaxPool2d(3, 2, 1)
-            layers, c_in = [], 64
-            for c, stride in ((64, 1), (128, 2), (256, 2), (512, 2)):
-                layers.append(nn.Sequential(BasicBlock(c_in, c, stride), BasicBlock(c, c, 1)))
-                c_in = c
-            self.layer1, self.layer2, self.layer3, self.layer4 = layers
-            self.avgpool = nn.AdaptiveAvgPool2d(1)
-            self.fc = nn.Linear(512, num_outputs)
-            for m in self.modules():
-                if isinstance(m, nn.Conv2d):
-                    nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
-                elif isinstance(m, nn.BatchNorm2d):
-                    nn.init.ones_(m.weight)
-                    nn.init.zeros_(m.bias)
-
-        def forward(self, x):
-            x = self.maxpool(self.relu(self.bn1(self.conv1(x))))
-            x = self.layer4(self.layer3(self.layer2(self.layer1(x))))
-            return self.fc(torch.flatten(self.avgpool(x), 1))
-
-    class EndToEndNet(nn.Module):
-        """The paper's end-to-end network: (image, UE azimuth) -> angular profile (180,).
-
-        Parameters
-        ----------
-        image_size : (int, int)
-            Input image height and width [px]; :meth:`forward` checks it.
-        hidden : int
-            Width of the fusion MLP's hidden layer.
-        gps_sigma_deg : float
-            Standard deviation [deg] of the Gaussian bump that encodes the azimuth.
-
-        ``forward(images (N, 3, H, W), azimuth_deg (N,)) -> (N, 180)``: the predicted profile,
-        on the scale of the unit-peak-normalised training targets.
-        """
-
-        def __init__(
-            self,
-            image_size: tuple[int, int] = (128, 224),
-            hidden: int = 256,
-            gps_sigma_deg: float = 2.0,
-        ):
-            super().__init__()
-            self.image_size = _check_image_size(image_size)
-            if int(hidden) < 1:
-                raise ValueError(f"hidden: expected a positive integer, got {hidden!r}")
-            if not (math.isfinite(gps_sigma_deg) and gps_sigma_deg > 0):
-                raise ValueError(
-                    f"gps_sigma_deg: expected a positive number, got {gps_sigma_deg!r}"
-                )
-            self.gps_sigma_deg = float(gps_sigma_deg)
-            self.image_branch = ResNet18(NUM_ANGLE_BINS)
-            self.gps_branch = nn.Linear(NUM_ANGLE_BINS, NUM_ANGLE_BINS)
-            self.head = nn.Sequential(
-                nn.Linear(2 * NUM_ANGLE_BINS, int(hidden)),
-                nn.ReLU(inplace=True),
-                nn.Linear(int(hidden), NUM_ANGLE_BINS),
-            )
-            grid = torch.as_tensor(angle_grid_deg(), dtype=torch.float32)
-            self.register_buffer("grid_deg", grid, persistent=False)
-
-        def encode_azimuth(self, azimuth_deg):
-            """Gaussian bump on the angular grid, peak 1 at the azimuth: (N,) -> (N, 180)."""
-            d = (self.grid_deg[None, :] - azimuth_deg.to(self.grid_deg.dtype)[:, None]) / (
-                self.gps_sigma_deg
-            )
-            return torch.exp(-0.5 * d * d)
-
-        def forward(self, images, azimuth_deg):
-            n = images.shape[0]
-            if images.ndim != 4 or tuple(images.shape[1:]) != (3, *self.image_size):
-                raise ValueError(
-                    f"images: expected shape (N, 3, {self.image_size[0]}, {self.image_size[1]}), "
-                    f"got {tuple(images.shape)}"
-                )
-            if tuple(azimuth_deg.shape) != (n,):
-                raise ValueError(
-                    f"azimuth_deg: expected shape ({n},), got {tuple(azimuth_deg.shape)}"
-                )
-            f_img = self.image_branch(images)
-            f_gps = self.gps_branch(self.encode_azimuth(azimuth_deg))
-            return self.head(torch.cat([f_img, f_gps], dim=1))
-
-    classes = {"BasicBlock": BasicBlock, "ResNet18": ResNet18, "EndToEndNet": EndToEndNet}
-    for name, cls in classes.items():  # picklable as meshtwin.baselines.end_to_end.<name>
-        cls.__module__ = __name__
-        cls.__qualname__ = name
-    return classes
+    return {name: getattr(_e2e_net, name) for name in _TORCH_CLASSES}
 
 
 def __getattr__(name: str) -> Any:
@@ -248,20 +110,6 @@ def __dir__() -> list[str]:
 # --------------------------------------------------------------------------------------------
 # configuration and inputs
 # --------------------------------------------------------------------------------------------
-
-
-def _check_image_size(image_size: Any, name: str = "image_size") -> tuple[int, int]:
-    try:
-        h, w = (int(v) for v in image_size)
-        ok = (h, w) == tuple(image_size)
-    except (TypeError, ValueError):
-        ok = False
-    if not ok or min(h, w) < MIN_IMAGE_SIDE_PX:
-        raise ValueError(
-            f"{name}: expected (height, width), two integers >= {MIN_IMAGE_SIDE_PX}, "
-            f"got {image_size!r}"
-        )
-    return h, w
 
 
 @dataclasses.dataclass(frozen=True)
@@ -388,29 +236,6 @@ def prepare_images(
         a = np.asarray(rgb, dtype=np.float32).transpose(2, 0, 1) / np.float32(255.0)
         out[i] = (a - mean) / std
     return out
-
-
-def _check_images(images: ArrayLike, image_size: tuple[int, int]) -> NDArray:
-    x = np.asarray(images)
-    h, w = image_size
-    if x.ndim != 4 or x.shape[1:] != (3, h, w):
-        raise ValueError(f"images: expected shape (N, 3, {h}, {w}), got {x.shape}")
-    if not np.issubdtype(x.dtype, np.floating):
-        raise ValueError(
-            f"images: expected floating-point normalised images (see prepare_images), "
-            f"got dtype {x.dtype}"
-        )
-    x = np.ascontiguousarray(x, dtype=np.float32)
-    if not np.all(np.isfinite(x)):
-        raise ValueError("images: contains non-finite values")
-    return x
-
-
-def _check_azimuth(azimuth_deg: ArrayLike, n: int) -> NDArray:
-    az = np.asarray(azimuth_deg, dtype=np.float64)
-    if az.shape != (n,):
-        raise ValueError(f"azimuth_deg: expected shape ({n},), got {az.shape}")
-    return az
 
 
 class _Threads:

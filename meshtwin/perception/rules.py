@@ -4,7 +4,7 @@ COCO detectors see people, vehicles and a few signs, but no buildings, trees or 
 the strongest reflectors of a street. They come from one of two sources (``OnnxPerception``
 picks):
 
-1. **A semantic segmentation model** (:class:`~meshtwin.perception.onnx_backend.SemanticModel`,
+1. **A semantic segmentation model** (:class:`~meshtwin.perception.onnx.SemanticModel`,
    e.g. a Cityscapes or ADE20K model exported to ONNX): its class names are mapped to meshtwin
    classes with :data:`SEMANTIC_TO_MESHTWIN`, and each class's pixels are split into instances at
    depth discontinuities (:func:`semantic_instances`).
@@ -512,12 +512,3 @@ def semantic_instances(
             mask = comp == k
             out.append((mask, name, float(np.clip(np.mean(score[mask]), 0.0, 1.0))))
     return out
-
-
-def __getattr__(name: str):
-    """``SemanticModel`` lives with the other model wrappers in ``onnx_backend``; re-exported."""
-    if name == "SemanticModel":
-        from meshtwin.perception.onnx_backend import SemanticModel
-
-        return SemanticModel
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -7,7 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from meshtwin.experiments import METHODS, BenchmarkConfig, run_benchmark, validate_results
+from meshtwin.benchmark import BenchmarkConfig, method_names, run_benchmark, validate_results
+
+METHODS = method_names()
 
 REPO = Path(__file__).resolve().parents[2]
 SCENES = tuple(str(REPO / "scenes" / f"synth{n}.json") for n in (31, 32, 33, 34))

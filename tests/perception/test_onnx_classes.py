@@ -1,5 +1,8 @@
 """Class-name tables (COCO, semantic models) and the SemanticModel wrapper."""
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -7,7 +10,7 @@ from meshtwin.classes import CLASS_IDS, CLASSES
 from meshtwin.perception import rules
 from meshtwin.perception.base import PerceptionError
 from meshtwin.perception.coco import COCO80_NAMES, COCO_TO_MESHTWIN, detector_class_to_meshtwin
-from meshtwin.perception.onnx_backend import SemanticModel
+from meshtwin.perception.onnx import SemanticModel
 from meshtwin.perception.rules import (
     SEMANTIC_TO_MESHTWIN,
     semantic_class_ids,
@@ -97,5 +100,11 @@ def test_semantic_model_errors(tmp_path):
     with pytest.raises(PerceptionError, match=r"expected an output of shape \(1, 3, h, w\)"):
         SemanticModel(path, class_names=["road", "sky", "building"])
     assert SemanticModel(path, class_names=CITYSCAPES).class_names[2] == "building"
-    # The rules module re-exports the wrapper.
-    assert rules.SemanticModel is SemanticModel
+
+
+def test_rules_do_not_import_the_onnx_package():
+    # Dependencies go one way: meshtwin.perception.onnx uses rules, rules never the backend.
+    code = "import sys, meshtwin.perception.rules; print('meshtwin.perception.onnx' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+    assert not hasattr(rules, "SemanticModel")

@@ -5,7 +5,7 @@ import pytest
 
 from meshtwin.camera import pixel_centres
 from meshtwin.perception.base import PerceptionError
-from meshtwin.perception.onnx_backend import (
+from meshtwin.perception.onnx import (
     IMAGENET_MEAN,
     IMAGENET_STD,
     DepthModel,

@@ -6,7 +6,7 @@ import pytest
 from meshtwin.camera import pixel_centres, pixel_to_ray
 from meshtwin.classes import CLASS_IDS
 from meshtwin.perception.base import PerceptionError, PerceptionResult
-from meshtwin.perception.onnx_backend import (
+from meshtwin.perception.onnx import (
     DepthModel,
     OnnxPerception,
     SamSegmenter,

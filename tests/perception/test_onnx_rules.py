@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from meshtwin.perception.onnx_backend import ground_plane_range
+from meshtwin.perception.onnx import ground_plane_range
 from meshtwin.perception.rules import (
     ComponentExtent,
     classify_components,

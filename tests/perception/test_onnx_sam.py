@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from meshtwin.perception.base import PerceptionError
-from meshtwin.perception.onnx_backend import (
+from meshtwin.perception.onnx import (
     SAM_PIXEL_MEAN,
     SAM_PIXEL_STD,
     SamSegmenter,
@@ -36,6 +36,12 @@ def test_resized_size_matches_resize_longest_side():
     assert sam_resized_size((540, 960)) == (576, 1024)
     assert sam_resized_size((H, W)) == (576, 1024)
     assert sam_resized_size((1024, 512)) == (1024, 512)
+
+
+def test_pixel_stats_are_segment_anythings():
+    # Derived from the ImageNet statistics; equal to segment-anything 1.0's literals.
+    assert SAM_PIXEL_MEAN == (123.675, 116.28, 103.53)
+    assert SAM_PIXEL_STD == (58.395, 57.12, 57.375)
 
 
 def test_preprocess_normalises_and_pads_bottom_right():

@@ -5,7 +5,7 @@ import pytest
 
 from meshtwin.perception.base import PerceptionError
 from meshtwin.perception.coco import COCO80_NAMES
-from meshtwin.perception.onnx_backend import (
+from meshtwin.perception.onnx import (
     YoloDetector,
     decode_yolo,
     letterbox,

@@ -9,20 +9,17 @@ from pathlib import Path
 import numpy as np
 
 from meshtwin._io import atomic_write
+from meshtwin.benchmark.methods import get_method, method_names
+from meshtwin.benchmark.protocol import PAPER_NUMBERS
 
-__all__ = ["format_tables", "write_report"]
+__all__ = ["format_tables", "results_markdown", "write_report"]
 
-_LABELS = {
-    "gps_los": "GPS-LoS",
-    "end_to_end": "end-to-end",
-    "dt_point": "DT (point)",
-    "dt_point_adapt": "DT-Adapt (point)",
-    "dt_point_adapt_beams": "DT-Adapt-beams (point, ours)",
-    "dt_mesh": "DT-mesh",
-    "dt_mesh_adapt": "DT-mesh-Adapt",
-    "dt_mesh_adapt_beams": "DT-mesh-Adapt-beams (ours)",
-    "dt_mesh_calibrated": "DT-mesh-Calibrated",
-}
+
+def _label(method: str) -> str:
+    try:
+        return get_method(method).label
+    except ValueError:
+        return method
 
 
 def _pm(mean: float, std: float | None) -> str:
@@ -39,8 +36,6 @@ def format_tables(results: dict) -> dict[str, tuple[list[str], list[list[str]]]]
     Each table has our numbers and, in ``paper:`` rows, the paper's own numbers measured on the
     real DeepSense 6G scenarios 31-34.
     """
-    from meshtwin.experiments import METHODS, PAPER_NUMBERS
-
     scen = list(results["scenarios"])
     seen = {n: results["scenarios"][n]["seen"] for n in scen}
     t1_head = [
@@ -49,12 +44,12 @@ def format_tables(results: dict) -> dict[str, tuple[list[str], list[list[str]]]]
         "DBA overall",
     ]
     t1 = []
-    for m in METHODS:
+    for m in method_names():
         if m in results["dba"]:
             std = results.get("dba_std", {}).get(m, {})
             t1.append(
                 [
-                    _LABELS[m],
+                    _label(m),
                     *[_pm(results["dba"][m][n], std.get(n)) for n in scen],
                     _pm(results["dba"][m]["overall"], std.get("overall")),
                 ]
@@ -62,22 +57,20 @@ def format_tables(results: dict) -> dict[str, tuple[list[str], list[list[str]]]]
     for m, cell in PAPER_NUMBERS["dba"].items():
         t1.append(
             [
-                f"paper: {_LABELS[m]}",
+                f"paper: {_label(m)}",
                 *[f"{cell.get(_paper_scenario(n), float('nan')):.3f}" for n in scen],
                 f"{cell['overall']:.3f}",
             ]
         )
     t2_head = ["method", "L1 top-1", "L1 top-2"]
     t2 = []
-    for m in METHODS:
+    for m in method_names():
         if m in results["l1_accuracy"]:
             std = results.get("l1_accuracy_std", {}).get(m, {})
             a = results["l1_accuracy"][m]
-            t2.append(
-                [_LABELS[m], _pm(a["top1"], std.get("top1")), _pm(a["top2"], std.get("top2"))]
-            )
+            t2.append([_label(m), _pm(a["top1"], std.get("top1")), _pm(a["top2"], std.get("top2"))])
     for m, a in PAPER_NUMBERS["l1_accuracy"].items():
-        t2.append([f"paper: {_LABELS[m]}", f"{a['top1']:.3f}", f"{a['top2']:.3f}"])
+        t2.append([f"paper: {_label(m)}", f"{a['top1']:.3f}", f"{a['top2']:.3f}"])
     t3_head = [
         "scenario",
         "method",
@@ -90,15 +83,15 @@ def format_tables(results: dict) -> dict[str, tuple[list[str], list[list[str]]]]
     ]
     t3 = []
     for n in scen:
-        for m in METHODS:
+        for m in method_names():
             if m in results["l2_power_loss_db"]:
                 c = results["l2_power_loss_db"][m][n]
-                t3.append([n, _LABELS[m], *[f"{x:.2f}" for x in c["p50"] + c["p95"]]])
+                t3.append([n, _label(m), *[f"{x:.2f}" for x in c["p50"] + c["p95"]]])
         for m, cells in PAPER_NUMBERS["l2_power_loss_db"].items():
             p50, p95 = (
                 cells[_paper_scenario(n)] if _paper_scenario(n) in cells else ([np.nan] * 3,) * 2
             )
-            t3.append([n, f"paper: {_LABELS[m]}", *[f"{x:.2f}" for x in list(p50) + list(p95)]])
+            t3.append([n, f"paper: {_label(m)}", *[f"{x:.2f}" for x in list(p50) + list(p95)]])
     return {
         "table1_dba": (t1_head, t1),
         "table2_l1_accuracy": (t2_head, t2),
@@ -116,14 +109,14 @@ def _bar_chart(results: dict, path: Path) -> None:
     from meshtwin._plot import pyplot, save_figure
 
     plt = pyplot()
-    methods = [m for m in _LABELS if m in results["dba"]]
+    methods = [m for m in method_names() if m in results["dba"]]
     scen = [*results["scenarios"], "overall"]
     fig, ax = plt.subplots(figsize=(8, 3.4), dpi=120)
     width = 0.8 / len(methods)
     for k, m in enumerate(methods):
         vals = [results["dba"][m][s] for s in scen]
         err = [results.get("dba_std", {}).get(m, {}).get(s, 0.0) for s in scen]
-        ax.bar(np.arange(len(scen)) + k * width, vals, width, yerr=err, label=_LABELS[m])
+        ax.bar(np.arange(len(scen)) + k * width, vals, width, yerr=err, label=_label(m))
     ax.set_xticks(np.arange(len(scen)) + 0.4 - width / 2, scen)
     ax.set_ylabel("DBA")
     ax.set_ylim(0, 1)
@@ -133,20 +126,40 @@ def _bar_chart(results: dict, path: Path) -> None:
     save_figure(fig, path)
 
 
-def write_report(results: dict, out: str | Path) -> Path:
-    """Write the tables (``*.md``, ``*.csv``), ``dba.png`` and ``report.md`` into ``out``."""
-    out = Path(out)
-    tables = format_tables(results)
-    parts = ["# meshtwin benchmark report", ""]
+_TITLES = {
+    "table1_dba": "Table I: DBA per scenario and overall (pooled)",
+    "table2_l1_accuracy": "Table II: L1 prediction accuracy",
+    "table3_l2_power_loss_db": "Table III: L2 power loss [dB], 50th and 95th percentiles",
+}
+
+
+def _run_summary(results: dict) -> list[str]:
+    """Paragraphs that say what was run: scenarios, sizes, machine, wall time."""
     scen = results["scenarios"]
-    parts.append(
+    parts = [
         "Scenarios: "
         + ", ".join(
             f"{n} ({'seen' if v['seen'] else 'unseen'}, {v['n_test']} test samples)"
             for n, v in scen.items()
         )
         + "."
-    )
+    ]
+    cfg = results.get("config", {})
+    if cfg:
+        size = cfg.get("image_size")
+        parts.append(
+            f"Samples per scenario: {cfg.get('samples_per_scenario') or 'as in each scenario file'}"
+            f", images {'x'.join(map(str, size)) if size else 'at the scenario size'}, "
+            f"calibration {sum(results.get('calibration', {}).values())} samples "
+            f"({results.get('calibration', {})}), {cfg.get('seeds')} seeds, twins from "
+            f"`{cfg.get('perception')}"
+            f"{':' + cfg['noise'] if cfg.get('perception') == 'noisy' else ''}` perception, "
+            f"mesh mode at depth {cfg.get('mesh_max_depth')} with "
+            f"{cfg.get('mesh_samples_per_src')} rays per UE."
+        )
+    machine = results.get("machine")
+    if machine:
+        parts.append(f"Machine: {machine}.")
     t = results.get("timings_s", {})
     if t:
         parts.append(
@@ -154,36 +167,57 @@ def write_report(results: dict, out: str | Path) -> Path:
             f"and simulation {t.get('twins_and_simulation', 0):.0f} s, methods "
             f"{t.get('methods', 0):.0f} s)."
         )
+    fb = results.get("fallbacks", {})
+    if any(fb.values()):
+        parts.append(f"Mesh-mode fallbacks to the point profile: {fb}.")
     parts.append(
         "Rows marked `paper:` are the paper's numbers, measured on the real DeepSense 6G "
         "data (scenarios 31-34), not on this synthetic benchmark. The end-to-end network "
         "starts from random weights (no pretrained weights can be downloaded here)."
     )
-    titles = {
-        "table1_dba": "Table I: DBA per scenario and overall (pooled)",
-        "table2_l1_accuracy": "Table II: L1 prediction accuracy",
-        "table3_l2_power_loss_db": "Table III: L2 power loss [dB], 50th and 95th percentiles",
-    }
-    for key, (header, rows) in tables.items():
-        md = _markdown(header, rows)
+    return parts
+
+
+def results_markdown(results: dict, heading_level: int = 2, figures: tuple[str, ...] = ()) -> str:
+    """A run's summary, Tables I-III and time per test sample as Markdown.
+
+    Parameters
+    ----------
+    results : dict
+        A validated ``results.json``.
+    heading_level : int
+        Level of the section headings (``2`` -> ``##``).
+    figures : tuple of str
+        Image paths (relative to the Markdown file) listed in a Figures section.
+    """
+    h = "#" * heading_level
+    parts = _run_summary(results)
+    for key, (header, rows) in format_tables(results).items():
+        parts += [f"{h} {_TITLES[key]}", _markdown(header, rows)]
+    if figures:
+        parts.append(f"{h} Figures")
+        parts += [f"![{Path(f).stem}]({f})" for f in figures]
+    secs = results.get("method_seconds_per_test_sample", {})
+    if secs:
+        rows = [[_label(m), f"{v:.4f}"] for m, v in secs.items()]
+        parts += [f"{h} Time per test sample", _markdown(["method", "seconds"], rows)]
+    return "\n\n".join(parts) + "\n"
+
+
+def write_report(results: dict, out: str | Path) -> Path:
+    """Write the tables (``*.md``, ``*.csv``), ``dba.png`` and ``report.md`` into ``out``."""
+    out = Path(out)
+    for key, (header, rows) in format_tables(results).items():
         with atomic_write(out / f"{key}.md") as f:
-            f.write(md + "\n")
+            f.write(_markdown(header, rows) + "\n")
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
         w.writerow(header)
         w.writerows(rows)
         with atomic_write(out / f"{key}.csv") as f:
             f.write(buf.getvalue())
-        parts += ["", f"## {titles[key]}", "", md]
     _bar_chart(results, out / "dba.png")
-    parts += ["", "## Figures", "", "![DBA per scenario](dba.png)"]
-    for extra in ("explain.png", "explain_map.png"):
-        if (out / extra).is_file():
-            parts.append(f"![{extra}]({extra})")
-    secs = results.get("method_seconds_per_test_sample", {})
-    if secs:
-        parts += ["", "## Time per test sample", "", "| method | seconds |", "|---|---|"]
-        parts += [f"| {_LABELS.get(m, m)} | {v:.4f} |" for m, v in secs.items()]
+    figures = tuple(f for f in ("dba.png", "explain.png", "explain_map.png") if (out / f).is_file())
     with atomic_write(out / "report.md") as f:
-        f.write("\n".join(parts) + "\n")
+        f.write("# meshtwin benchmark report\n\n" + results_markdown(results, 2, figures))
     return out / "report.md"

@@ -1,0 +1,58 @@
+"""The benchmark: the paper's protocol on the synthetic scenarios, every method, the scores and
+the report (``compare/README.md`` describes the protocol).
+
+Stages and the objects between them::
+
+    BenchmarkConfig --prepare_data--> BenchmarkData --simulate_twins--> TwinPredictions
+        --run_method (per registered Method)--> MethodRankings --score_methods--> Results
+        --write_report--> tables, figures, report.md
+
+* :mod:`~meshtwin.benchmark.protocol`: configuration, data, splits, calibration, paper numbers;
+* :mod:`~meshtwin.benchmark.twins`: one twin per test/calibration sample, both simulators;
+* :mod:`~meshtwin.benchmark.methods`: the method registry (one :func:`register` per method);
+* :mod:`~meshtwin.benchmark.scoring`: DBA, L1 accuracy, L2 power loss;
+* :mod:`~meshtwin.benchmark.results`: ``results.json`` (:class:`Results`, validation);
+* :mod:`~meshtwin.benchmark.report`: tables (Markdown, CSV), figures, ``report.md``;
+* :mod:`~meshtwin.benchmark.runner`: :func:`run_benchmark`, all of it in order.
+"""
+
+from meshtwin.benchmark.methods import (
+    Method,
+    MethodContext,
+    MethodRankings,
+    Prediction,
+    Rankings,
+    get_method,
+    method_names,
+    register,
+)
+from meshtwin.benchmark.protocol import (
+    PAPER_NUMBERS,
+    BenchmarkConfig,
+    BenchmarkData,
+    demo_config,
+    prepare_data,
+    scenario_files,
+)
+from meshtwin.benchmark.results import Results, validate_results
+from meshtwin.benchmark.runner import run_benchmark
+
+__all__ = [
+    "PAPER_NUMBERS",
+    "BenchmarkConfig",
+    "BenchmarkData",
+    "Method",
+    "MethodContext",
+    "MethodRankings",
+    "Prediction",
+    "Rankings",
+    "Results",
+    "demo_config",
+    "get_method",
+    "method_names",
+    "prepare_data",
+    "register",
+    "run_benchmark",
+    "scenario_files",
+    "validate_results",
+]

@@ -1,0 +1,410 @@
+"""The benchmark's methods, one registration each.
+
+A method is a :class:`Method`: a ``name`` (its key in ``results.json``), a table ``label``, what it
+is ``trained_on`` and whether it is ``stochastic`` (repeated over the run's seeds, reported as
+mean and standard deviation), and ``predict(ctx, seed) -> Prediction``, which ranks the L2 and L1
+beams of every test sample. Adding a method is one :func:`register` call::
+
+    @register("my_method", label="My method", trained_on="calibration", stochastic=False)
+    def _my_method(ctx: MethodContext, seed: int) -> Prediction:
+        ...
+
+Registration order is table order. The built-in methods:
+
+============================  ==========================================================
+``gps_los``                   GPS-LoS: pattern value at the UE's GPS azimuth
+``end_to_end``                ResNet-18 + GPS network trained on train + calibration
+``dt_point``                  the paper's point-reflector twin, Eq. 2
+``dt_point_adapt``            ... with the linear map M fitted on the calibration set
+``dt_point_adapt_beams``      ... with M fitted to the measured beam powers (ours)
+``dt_mesh``                   Sionna RT on the mesh twin (its coherent beam powers)
+``dt_mesh_adapt``             the mesh twin's profile with M, Eq. 2
+``dt_mesh_adapt_beams``       ... with M fitted to the measured beam powers (ours)
+``dt_mesh_calibrated``        the mesh twin with per-class materials and gains fitted
+                              through Sionna RT's gradients on calibration samples
+============================  ==========================================================
+
+The ``*_adapt`` rows are the paper's map (SGD to the measured profiles of Eq. 1); the
+``*_adapt_beams`` rows are :func:`meshtwin.adapt.linear.fit_beam_linear` (closed form to the
+measured beam powers, ridge toward the identity chosen by cross-validation), which avoids the
+Eq. 1 target's bias.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from meshtwin.benchmark.protocol import BenchmarkConfig, BenchmarkData
+from meshtwin.benchmark.twins import TwinPredictions, mesh_config
+
+__all__ = [
+    "TRAINED_ON",
+    "Method",
+    "MethodContext",
+    "MethodRankings",
+    "Prediction",
+    "Rankings",
+    "get_method",
+    "method_names",
+    "register",
+    "run_method",
+]
+
+#: What a method may be trained or fitted on.
+TRAINED_ON = ("nothing", "calibration", "train+calibration")
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Rankings:
+    """Beams of every test sample ranked best first.
+
+    Attributes
+    ----------
+    l2 : ndarray of int, shape (num_test, 64)
+    l1 : ndarray of int, shape (num_test, 6)
+    """
+
+    l2: NDArray
+    l1: NDArray
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Prediction:
+    """One run of a method: its rankings and, optionally, what it fitted (a linear map, a
+    network) for the report's explainability figure."""
+
+    rankings: Rankings
+    artefact: object = None
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class MethodContext:
+    """What a method's ``predict`` may use.
+
+    Attributes
+    ----------
+    cfg : BenchmarkConfig
+    data : BenchmarkData
+    twins : TwinPredictions or None
+        None when no twin method runs.
+    out : Path
+        Run folder (for fitted parameters written beside the results).
+    log : callable
+    wrap : callable
+        ``wrap(iterable, desc=...)`` progress wrapper.
+    cache : dict
+        Shared between the runs of one method (and across methods), e.g. prepared images.
+    """
+
+    cfg: BenchmarkConfig
+    data: BenchmarkData
+    twins: TwinPredictions | None
+    out: Path
+    log: Callable[[str], None]
+    wrap: Callable
+    cache: dict = dataclasses.field(default_factory=dict)
+
+    def cached(self, key: str, make: Callable[[], object]):
+        """``cache[key]``, computed by ``make()`` the first time."""
+        if key not in self.cache:
+            self.cache[key] = make()
+        return self.cache[key]
+
+    def require_twins(self) -> TwinPredictions:
+        if self.twins is None:
+            raise RuntimeError("this method needs the twin stage, which did not run")
+        return self.twins
+
+
+@dataclasses.dataclass(frozen=True)
+class Method:
+    """A registered method (see the module docstring).
+
+    Attributes
+    ----------
+    name : str
+        Key in ``results.json``.
+    label : str
+        Row label of the tables.
+    trained_on : str
+        One of :data:`TRAINED_ON`.
+    stochastic : bool
+        Repeated over the run's seeds.
+    twin : str
+        ``""`` (no twin), ``"point"`` or ``"mesh"``: which twin simulation it needs.
+    predict : callable
+        ``predict(ctx, seed) -> Prediction``.
+    """
+
+    name: str
+    label: str
+    trained_on: str
+    stochastic: bool
+    twin: str
+    predict: Callable[[MethodContext, int], Prediction]
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class MethodRankings:
+    """Every run of one method.
+
+    Attributes
+    ----------
+    name : str
+    runs : tuple of Rankings
+        One per seed (one for a deterministic method).
+    seconds_total : float
+        Wall time of its fits, training and predictions [s].
+    seconds_per_test_sample : float
+        Its cost per test sample and run [s] (for the twin rows: twin building plus
+        simulation per twin).
+    artefact : object
+        The last run's artefact (see :class:`Prediction`).
+    """
+
+    name: str
+    runs: tuple[Rankings, ...]
+    seconds_total: float
+    seconds_per_test_sample: float
+    artefact: object = None
+
+
+_REGISTRY: dict[str, Method] = {}
+
+
+def register(
+    name: str, *, label: str, trained_on: str, stochastic: bool, twin: str = ""
+) -> Callable[[Callable], Callable]:
+    """Register ``predict(ctx, seed) -> Prediction`` as method ``name`` (a decorator)."""
+    if trained_on not in TRAINED_ON:
+        raise ValueError(f"method {name!r}: trained_on must be one of {TRAINED_ON}")
+    if twin not in ("", "point", "mesh"):
+        raise ValueError(f"method {name!r}: twin must be '', 'point' or 'mesh', got {twin!r}")
+
+    def deco(fn: Callable) -> Callable:
+        if name in _REGISTRY:
+            raise ValueError(f"method {name!r} is registered twice")
+        _REGISTRY[name] = Method(name, label, trained_on, stochastic, twin, fn)
+        return fn
+
+    return deco
+
+
+def method_names() -> tuple[str, ...]:
+    """Every registered method, in table order."""
+    return tuple(_REGISTRY)
+
+
+def get_method(name: str) -> Method:
+    """The registered method ``name`` (ValueError naming the known ones otherwise)."""
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise ValueError(f"unknown method {name!r}; known: {', '.join(_REGISTRY)}") from None
+
+
+def run_method(method: Method, ctx: MethodContext) -> MethodRankings:
+    """Run ``method`` once per seed (once with seed 0 when deterministic) and time it."""
+    seeds = range(ctx.cfg.seeds) if method.stochastic else range(1)
+    t0 = time.perf_counter()
+    preds = [method.predict(ctx, seed) for seed in seeds]
+    total = time.perf_counter() - t0
+    per_sample = total / (len(preds) * max(len(ctx.data.test_keys), 1))
+    if method.twin and method.name == f"dt_{method.twin}":
+        per_sample = ctx.require_twins().seconds_per_twin(method.twin) or per_sample
+    return MethodRankings(
+        method.name, tuple(p.rankings for p in preds), total, per_sample, preds[-1].artefact
+    )
+
+
+# --- the built-in methods ----------------------------------------------------------------------
+
+
+def _from_profiles(profiles: NDArray, data: BenchmarkData) -> Rankings:
+    from meshtwin.tasks import rank_from_profiles
+
+    return Rankings(
+        rank_from_profiles(profiles, data.l2.patterns),
+        rank_from_profiles(profiles, data.l1.patterns),
+    )
+
+
+def _profiles(ctx: MethodContext, mode: str, keys) -> NDArray:
+    """Twin profiles (num_keys, 180) of ``mode`` (``"point"`` or ``"mesh"``)."""
+    twins = ctx.require_twins()
+    table = twins.point_profiles if mode == "point" else twins.mesh_profiles
+    return np.stack([table[k] for k in keys])
+
+
+@register("gps_los", label="GPS-LoS", trained_on="nothing", stochastic=False)
+def _gps_los(ctx: MethodContext, seed: int) -> Prediction:
+    from meshtwin.baselines.gps_los import gps_los_ranking
+
+    az = ctx.data.ue_azimuths_deg(ctx.data.test_keys)
+    return Prediction(Rankings(gps_los_ranking(az, ctx.data.l2), gps_los_ranking(az, ctx.data.l1)))
+
+
+def _e2e_batches(ctx: MethodContext):
+    """Training and test inputs of the end-to-end network (prepared once per run)."""
+    from meshtwin.baselines import end_to_end as e2e
+    from meshtwin.tasks import measured_profiles
+
+    data = ctx.data
+    train_keys = [(s.name, int(r)) for s in data.scenarios if s.seen for r in s.train]
+    train_keys += list(data.cal_keys)
+
+    def batch(keys):
+        paths = [data.dataset(n).image_paths[r][-1] for n, r in keys]
+        return e2e.prepare_images(paths, ctx.cfg.e2e_image_size), data.ue_azimuths_deg(keys)
+
+    x_tr, az_tr = batch(train_keys)
+    y_tr = measured_profiles(np.stack([data.powers(k) for k in train_keys]), data.l2.patterns)
+    x_te, az_te = batch(data.test_keys)
+    return x_tr, az_tr, y_tr, x_te, az_te
+
+
+@register("end_to_end", label="end-to-end", trained_on="train+calibration", stochastic=True)
+def _end_to_end(ctx: MethodContext, seed: int) -> Prediction:
+    from meshtwin.baselines import end_to_end as e2e
+
+    x_tr, az_tr, y_tr, x_te, az_te = ctx.cached("e2e_batches", lambda: _e2e_batches(ctx))
+    cfg = ctx.cfg
+    model = e2e.train_end_to_end(
+        x_tr,
+        az_tr,
+        y_tr,
+        e2e.E2EConfig(image_size=cfg.e2e_image_size, epochs=cfg.e2e_epochs, seed=seed),
+    )
+    ctx.log(
+        f"end_to_end: seed {seed}: trained on {len(y_tr)} samples, final loss "
+        f"{model.loss_curve[-1]:.4f}"
+    )
+    return Prediction(
+        _from_profiles(model.predict(x_te, az_te), ctx.data), artefact=(model, x_te, az_te)
+    )
+
+
+@register("dt_point", label="DT (point)", trained_on="nothing", stochastic=False, twin="point")
+def _dt_point(ctx: MethodContext, seed: int) -> Prediction:
+    return Prediction(_from_profiles(_profiles(ctx, "point", ctx.data.test_keys), ctx.data))
+
+
+def _fit_map(ctx: MethodContext, mode: str, target: str, seed: int) -> Prediction:
+    """Fit the linear map M on the calibration twins of ``mode`` (``target``: ``"profile"``
+    for the paper's SGD to the Eq. 1 profiles, ``"beams"`` for the closed-form beam fit)."""
+    from meshtwin.adapt.linear import fit_beam_linear, fit_linear
+    from meshtwin.tasks import measured_profiles
+
+    data = ctx.data
+    cal_prof = _profiles(ctx, mode, data.cal_keys)
+    if target == "profile":
+        meas = ctx.cached(
+            "measured_cal", lambda: measured_profiles(data.powers_cal, data.l2.patterns)
+        )
+        fit = fit_linear(
+            cal_prof, meas, "sgd", config={"mode": mode}, epochs=ctx.cfg.sgd_epochs, seed=seed
+        )
+        how = ""
+    else:
+        fit = fit_beam_linear(
+            cal_prof, data.powers_cal, data.l2.patterns, config={"mode": mode}, seed=seed
+        )
+        how = f", ridge {fit.summary['ridge']} by cross-validation"
+    ctx.log(
+        f"dt_{mode}_adapt{'' if target == 'profile' else '_beams'}: seed {seed}: M fitted on "
+        f"{fit.summary['samples']} calibration samples{how} "
+        f"({'' if target == 'profile' else 'beam '}MSE {fit.summary['loss_identity']:.4f} -> "
+        f"{fit.summary['loss_final']:.4f})"
+    )
+    test_prof = _profiles(ctx, mode, data.test_keys)
+    return Prediction(_from_profiles(fit.apply(test_prof), data), artefact=fit)
+
+
+register(
+    "dt_point_adapt",
+    label="DT-Adapt (point)",
+    trained_on="calibration",
+    stochastic=True,
+    twin="point",
+)(lambda ctx, seed: _fit_map(ctx, "point", "profile", seed))
+register(
+    "dt_point_adapt_beams",
+    label="DT-Adapt-beams (point, ours)",
+    trained_on="calibration",
+    stochastic=True,
+    twin="point",
+)(lambda ctx, seed: _fit_map(ctx, "point", "beams", seed))
+
+
+@register("dt_mesh", label="DT-mesh", trained_on="nothing", stochastic=False, twin="mesh")
+def _dt_mesh(ctx: MethodContext, seed: int) -> Prediction:
+    twins = ctx.require_twins()
+    keys = ctx.data.test_keys
+    return Prediction(
+        Rankings(
+            np.stack([twins.mesh_l2_rank[k] for k in keys]),
+            np.stack([twins.mesh_l1_rank[k] for k in keys]),
+        )
+    )
+
+
+register(
+    "dt_mesh_adapt",
+    label="DT-mesh-Adapt",
+    trained_on="calibration",
+    stochastic=True,
+    twin="mesh",
+)(lambda ctx, seed: _fit_map(ctx, "mesh", "profile", seed))
+register(
+    "dt_mesh_adapt_beams",
+    label="DT-mesh-Adapt-beams (ours)",
+    trained_on="calibration",
+    stochastic=True,
+    twin="mesh",
+)(lambda ctx, seed: _fit_map(ctx, "mesh", "beams", seed))
+
+
+@register(
+    "dt_mesh_calibrated",
+    label="DT-mesh-Calibrated",
+    trained_on="calibration",
+    stochastic=False,
+    twin="mesh",
+)
+def _dt_mesh_calibrated(ctx: MethodContext, seed: int) -> Prediction:
+    from meshtwin.adapt.materials import CalibrationSample, fit_materials
+    from meshtwin.propagation.sionna_mesh import MeshSimulator, UEInsideMeshError
+
+    data, twins, cfg = ctx.data, ctx.require_twins(), ctx.cfg
+    cal = data.cal_keys
+    pick = cal[:: max(1, len(cal) // max(cfg.material_samples, 1))][: cfg.material_samples]
+    samples = [CalibrationSample(twins.twins[k], data.powers(k)) for k in pick]
+    mfit = fit_materials(samples, data.l2, iterations=cfg.material_iterations)
+    mfit.save(ctx.out / "materials.json")
+    ctx.log(
+        f"dt_mesh_calibrated: materials fitted on {len(samples)} samples, loss "
+        f"{mfit.loss_curve[0]:.2f} -> {mfit.loss_curve[-1]:.2f} dB^2"
+    )
+    sim_cfg = mesh_config(cfg)
+    ranks, l1_ranks = [], []
+    for k in ctx.wrap(data.test_keys, desc="calibrated mesh"):
+        try:
+            sim = MeshSimulator(
+                twins.twins[k], data.l2, data.l1, sim_cfg, mfit.materials, mfit.gain_db
+            )
+            res = sim.simulate()
+        except UEInsideMeshError:  # same fallback as dt_mesh (counted there)
+            res = None
+        if res is None or res.num_paths == 0:
+            ranks.append(twins.mesh_l2_rank[k])
+            l1_ranks.append(twins.mesh_l1_rank[k])
+            continue
+        ranks.append(np.argsort(-res.l2_powers, kind="stable"))
+        l1_ranks.append(np.argsort(-res.l1_powers, kind="stable"))
+    return Prediction(Rankings(np.stack(ranks), np.stack(l1_ranks)), artefact=mfit)

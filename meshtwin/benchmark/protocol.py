@@ -1,0 +1,360 @@
+"""The benchmark protocol: its configuration, the data, the splits, the calibration draw and the
+paper's own numbers (see ``compare/README.md``).
+
+:func:`prepare_data` generates (or reuses) the synthetic scenarios, splits each by pass into train
+and test (the unseen scenario into calibration pool and test) and draws the calibration set, half
+of it from the unseen scenario. All draws come from one ``numpy.random.default_rng(0)`` in a fixed
+order (splits in scenario order, then the calibration), so a rerun selects the same samples.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "PAPER_NUMBERS",
+    "BenchmarkConfig",
+    "BenchmarkData",
+    "SampleKey",
+    "ScenarioSplit",
+    "demo_config",
+    "draw_calibration",
+    "prepare_data",
+    "scenario_files",
+    "split_scenario",
+]
+
+#: A test or calibration sample: (scenario name, row of its dataset).
+SampleKey = tuple[str, int]
+
+#: Seed of the split and calibration draws.
+PROTOCOL_SEED = 0
+
+#: The paper's own numbers, measured on the real DeepSense 6G data (scenarios 31-34), for the
+#: tables: DBA (Table I), L1 accuracy (Table II) and L2 power loss p50/p95 top-1/2/3 (Table III).
+PAPER_NUMBERS = {
+    "dba": {
+        "end_to_end": {"31": 0.80, "32": 0.95, "33": 0.94, "34": 0.90, "overall": 0.87},
+        "dt_point": {"31": 0.90, "32": 0.95, "33": 0.93, "34": 0.81, "overall": 0.90},
+        "dt_point_adapt": {"31": 0.93, "32": 0.95, "33": 0.93, "34": 0.833, "overall": 0.92},
+    },
+    "l1_accuracy": {
+        "gps_los": {"top1": 0.771, "top2": 0.988},
+        "end_to_end": {"top1": 0.863, "top2": 0.999},
+        "dt_point": {"top1": 0.858, "top2": 0.991},
+    },
+    "l2_power_loss_db": {
+        "gps_los": {
+            "31": ([0.40, 0.35, 0.26], [3.03, 2.78, 2.74]),
+            "32": ([0.35, 0.34, 0.33], [3.16, 2.92, 2.90]),
+            "33": ([0.52, 0.51, 0.50], [3.70, 3.62, 3.60]),
+            "34": ([1.82, 1.24, 1.21], [7.18, 5.96, 5.76]),
+        },
+        "end_to_end": {
+            "31": ([0.34, 0.0, 0.0], [9.68, 7.15, 6.41]),
+            "32": ([0.19, 0.0, 0.0], [2.27, 0.86, 0.63]),
+            "33": ([0.0, 0.0, 0.0], [2.21, 1.15, 0.82]),
+            "34": ([0.0, 0.0, 0.0], [1.21, 1.01, 0.50]),
+        },
+        "dt_point": {
+            "31": ([0.42, 0.0, 0.0], [6.10, 4.76, 4.11]),
+            "32": ([0.0, 0.0, 0.0], [3.11, 2.41, 1.62]),
+            "33": ([0.40, 0.07, 0.0], [3.95, 1.18, 0.93]),
+            "34": ([0.77, 0.46, 0.12], [7.87, 6.79, 5.94]),
+        },
+        "dt_point_adapt": {
+            "31": ([0.0, 0.0, 0.0], [0.96, 0.63, 0.41]),
+            "32": ([0.0, 0.0, 0.0], [1.15, 0.75, 0.55]),
+            "33": ([0.0, 0.0, 0.0], [1.25, 0.63, 0.43]),
+            "34": ([0.20, 0.0, 0.0], [3.31, 2.78, 2.2]),
+        },
+    },
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class BenchmarkConfig:
+    """Sizes and settings of a benchmark run (see ``compare/README.md``).
+
+    Attributes
+    ----------
+    scenarios : tuple of str
+        Scenario files; exactly one should be unseen.
+    samples_per_scenario : int or None
+        Samples generated per scenario (None: the scenario's own ``num_samples``).
+    image_size : (width, height) or None
+        Image size override [px].
+    ground_truth_samples_per_src, ground_truth_max_depth : int or None
+        Overrides of the ground-truth ray tracing (tiny test runs only; None keeps the
+        scenario's settings).
+    test_pass_share : float
+        Share of a seen scenario's passes held out for testing (at least one pass).
+    unseen_calibration_pass_share : float
+        Share of the unseen scenario's passes reserved for calibration (never tested on).
+    calibration : int
+        Calibration samples, half from the unseen scenario.
+    seeds : int
+        Repeats of the stochastic methods (seeds ``0 .. seeds - 1``).
+    perception : str
+        ``"oracle"`` or ``"noisy"`` (with ``noise``).
+    noise : str
+        Noise preset of the noisy perception.
+    mesh_max_depth, mesh_samples_per_src : int
+        Mesh-mode path solver: interactions per path and rays per UE.
+    material_samples, material_iterations : int
+        Calibration samples and Adam steps of the material fit.
+    e2e_image_size : (height, width)
+        End-to-end network input size [px].
+    e2e_epochs : int
+    sgd_epochs : int
+        Epochs of the SGD fit of M.
+    workers : int or None
+        Generation workers.
+    methods : tuple of str or None
+        Method names of :mod:`meshtwin.benchmark.methods` to run; None runs every registered
+        method (results.json records the resolved tuple).
+    """
+
+    scenarios: tuple[str, ...]
+    samples_per_scenario: int | None = None
+    image_size: tuple[int, int] | None = None
+    ground_truth_samples_per_src: int | None = None
+    ground_truth_max_depth: int | None = None
+    test_pass_share: float = 0.3
+    unseen_calibration_pass_share: float = 0.2
+    calibration: int = 100
+    seeds: int = 3
+    perception: str = "noisy"
+    noise: str = "mild"
+    mesh_max_depth: int = 2
+    mesh_samples_per_src: int = 200_000
+    material_samples: int = 10
+    material_iterations: int = 15
+    e2e_image_size: tuple[int, int] = (128, 224)
+    e2e_epochs: int = 15
+    sgd_epochs: int = 3000
+    workers: int | None = None
+    methods: tuple[str, ...] | None = None
+
+
+def scenario_files() -> tuple[str, ...]:
+    """The four shipped scenario files (``scenes/synth31..34.json`` next to the package)."""
+    root = Path(__file__).resolve().parents[2] / "scenes"
+    files = tuple(str(p) for p in sorted(root.glob("synth*.json")))
+    if not files:
+        raise FileNotFoundError(f"no scenario files in {root}")
+    return files
+
+
+def demo_config() -> BenchmarkConfig:
+    """The small benchmark of ``meshtwin demo``: every method, all four scenarios at reduced
+    size (about 10-15 minutes on a 2-core CPU, data cached between runs)."""
+    return BenchmarkConfig(
+        scenarios=scenario_files(),
+        samples_per_scenario=80,
+        image_size=(320, 180),
+        calibration=40,
+        seeds=2,
+        mesh_samples_per_src=50_000,
+        material_samples=6,
+        material_iterations=8,
+        e2e_image_size=(64, 112),
+        e2e_epochs=8,
+        sgd_epochs=1000,
+    )
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class ScenarioSplit:
+    """One scenario's dataset and its split by pass.
+
+    Attributes
+    ----------
+    name : str
+        Scenario name (``"synth31"``).
+    short : str
+        Its group label in the scores (the last two digits, ``"31"``).
+    seen : bool
+        Whether its samples may be trained on.
+    ds : Dataset
+    train, test, calib_pool : ndarray of int, shape (n,)
+        Dataset rows: training rows (empty when unseen), test rows, and the rows the
+        calibration set is drawn from (everything that is not test).
+    """
+
+    name: str
+    short: str
+    seen: bool
+    ds: object
+    train: NDArray
+    test: NDArray
+    calib_pool: NDArray
+
+
+def split_scenario(name: str, seen: bool, ds, cfg: BenchmarkConfig, rng) -> ScenarioSplit:
+    """Train/test (seen) or calibration/test (unseen) split by pass.
+
+    With a single pass (tiny runs), the pass is split in time instead: its first samples are
+    train (or calibration), its last ``test_pass_share`` (unseen: ``1 -
+    unseen_calibration_pass_share``) are test.
+    """
+    passes = np.unique(ds.seq_index)
+    share = cfg.test_pass_share if seen else 1.0 - cfg.unseen_calibration_pass_share
+    if passes.size >= 2:
+        order = rng.permutation(passes)
+        n_test = min(max(1, round(share * passes.size)), passes.size - 1)
+        test = np.nonzero(np.isin(ds.seq_index, order[:n_test]))[0]
+        other = np.nonzero(np.isin(ds.seq_index, order[n_test:]))[0]
+    else:
+        n = len(ds)
+        n_test = min(max(1, round(share * n)), n - 1)
+        test, other = np.arange(n - n_test, n), np.arange(n - n_test)
+    train = other if seen else np.zeros(0, dtype=int)
+    short = "".join(c for c in name if c.isdigit())[-2:] or name
+    return ScenarioSplit(name, short, seen, ds, train, test, other)
+
+
+def draw_calibration(scen: list[ScenarioSplit], n: int, rng) -> dict[str, NDArray]:
+    """Draw ``n`` calibration rows: half from the unseen scenario(s), the rest spread evenly
+    over the seen ones (each capped by its pool). Returns {scenario name: sorted rows}."""
+    unseen = [s for s in scen if not s.seen]
+    seen = [s for s in scen if s.seen]
+    n_unseen = n // 2 if unseen else 0
+    out = {}
+    for group, count in ((unseen, n_unseen), (seen, n - n_unseen)):
+        if not group:
+            continue
+        per = [count // len(group) + (k < count % len(group)) for k in range(len(group))]
+        for s, m in zip(group, per, strict=True):
+            m = min(m, s.calib_pool.size)
+            out[s.name] = np.sort(rng.choice(s.calib_pool, size=m, replace=False))
+    return out
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class BenchmarkData:
+    """Everything the methods see: the splits, the calibration set and the codebooks.
+
+    Attributes
+    ----------
+    scenarios : tuple of ScenarioSplit
+    calibration : dict of str -> ndarray of int
+        Calibration rows per scenario.
+    test_keys, cal_keys : tuple of SampleKey
+        The test and calibration samples, in a fixed order (scenario order, then row).
+    powers_test : ndarray, shape (num_test, 64)
+        Measured linear L2 powers of the test samples (NaN = missing).
+    powers_cal : ndarray, shape (num_cal, 64)
+    groups : ndarray of str, shape (num_test,)
+        Group label (:attr:`ScenarioSplit.short`) of each test sample.
+    l2, l1 : Codebook
+        The site's codebooks (64 narrow, 6 wide beams).
+    """
+
+    scenarios: tuple[ScenarioSplit, ...]
+    calibration: dict
+    test_keys: tuple[SampleKey, ...]
+    cal_keys: tuple[SampleKey, ...]
+    powers_test: NDArray
+    powers_cal: NDArray
+    groups: NDArray
+    l2: object
+    l1: object
+
+    def dataset(self, name: str):
+        """The :class:`~meshtwin.data.Dataset` of scenario ``name``."""
+        return next(s.ds for s in self.scenarios if s.name == name)
+
+    def powers(self, key: SampleKey) -> NDArray:
+        """Measured linear L2 powers (64,) of one sample."""
+        return self.dataset(key[0]).powers[key[1]]
+
+    def ue_azimuths_deg(self, keys) -> NDArray:
+        """UE azimuth [deg] in the BS frame from the (last) GPS fix of each sample: (n,)."""
+        from meshtwin.baselines.gps_los import ue_azimuth_deg
+
+        out = []
+        for name, row in keys:
+            ds = self.dataset(name)
+            fix = ds.ue_latlon_deg[row].reshape(-1, 2)[-1:]
+            out.append(ue_azimuth_deg(fix, ds.site.bs_latlon_deg, ds.site.bs)[0])
+        return np.array(out)
+
+
+def _scenario_for_run(path: str, cfg: BenchmarkConfig):
+    """A scenario file with the run's size and ground-truth overrides applied."""
+    from meshtwin.synth.scenario import load_scenario
+
+    s = load_scenario(path)
+    changes = {}
+    if cfg.samples_per_scenario:
+        changes["num_samples"] = cfg.samples_per_scenario
+    if cfg.image_size:
+        changes["image_width_px"], changes["image_height_px"] = cfg.image_size
+    s = s.with_overrides(**changes) if changes else s
+    radio = {
+        k: v
+        for k, v in (
+            ("samples_per_src", cfg.ground_truth_samples_per_src),
+            ("max_depth", cfg.ground_truth_max_depth),
+        )
+        if v is not None
+    }
+    if radio:
+        s = dataclasses.replace(s, radio=dataclasses.replace(s.radio, **radio))
+    return s
+
+
+def prepare_data(
+    cfg: BenchmarkConfig, out: str | Path, log: Callable[[str], None] = print
+) -> BenchmarkData:
+    """Generate (or reuse, from ``out/data``) every scenario, split it and draw the calibration.
+
+    Parameters
+    ----------
+    cfg : BenchmarkConfig
+    out : path-like
+        Run folder; the datasets live in ``out/data/<scenario>``.
+    log : callable
+        Receives one line per scenario.
+    """
+    from meshtwin.data import read_scenario
+    from meshtwin.synth.generate import generate_scenario
+
+    rng = np.random.default_rng(PROTOCOL_SEED)
+    scen: list[ScenarioSplit] = []
+    for path in cfg.scenarios:
+        s = _scenario_for_run(path, cfg)
+        folder = Path(out) / "data" / s.name
+        log(
+            f"data: {s.name}: {s.num_samples} samples at {s.image.width_px}x{s.image.height_px}"
+            f" ({'seen' if s.seen else 'unseen'}) -> {folder}"
+        )
+        summary = generate_scenario(s, folder, workers=cfg.workers)
+        if summary["written"]:
+            log(
+                f"data: {s.name}: generated {summary['written']} samples "
+                f"({summary['samples_per_minute']:.0f}/min)"
+            )
+        scen.append(split_scenario(s.name, s.seen, read_scenario(folder), cfg, rng))
+    calib = draw_calibration(scen, cfg.calibration, rng)
+    test_keys = tuple((s.name, int(r)) for s in scen for r in s.test)
+    cal_keys = tuple((name, int(r)) for name, rows in calib.items() for r in rows)
+    ds_of = {s.name: s.ds for s in scen}
+    site = scen[0].ds.site
+    return BenchmarkData(
+        scenarios=tuple(scen),
+        calibration=calib,
+        test_keys=test_keys,
+        cal_keys=cal_keys,
+        powers_test=np.stack([ds_of[n].powers[r] for n, r in test_keys]),
+        powers_cal=np.stack([ds_of[n].powers[r] for n, r in cal_keys]),
+        groups=np.array([next(s.short for s in scen if s.name == n) for n, _ in test_keys]),
+        l2=site.l2,
+        l1=site.l1,
+    )

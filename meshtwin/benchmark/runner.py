@@ -1,0 +1,157 @@
+"""Run the whole benchmark: data, twins, every selected method, scores, ``results.json``, the
+report and the explainability figure."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from meshtwin.benchmark.methods import (
+    MethodContext,
+    MethodRankings,
+    get_method,
+    method_names,
+    run_method,
+)
+from meshtwin.benchmark.protocol import BenchmarkConfig, prepare_data
+from meshtwin.benchmark.results import Results
+from meshtwin.benchmark.scoring import score_methods
+from meshtwin.benchmark.twins import TwinPredictions, mesh_config, simulate_twins
+
+__all__ = ["machine_description", "run_benchmark"]
+
+
+def machine_description() -> str:
+    """One line on the machine a run used: CPU count, memory, OS, Python (for the results)."""
+    import os
+    import platform
+
+    try:
+        mem_gib = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
+        mem = f", {mem_gib:.0f} GiB"
+    except (ValueError, OSError, AttributeError):
+        mem = ""
+    return (
+        f"{os.cpu_count()} CPU cores ({platform.machine()}){mem}, {platform.system()} "
+        f"{platform.release()}, Python {platform.python_version()}"
+    )
+
+
+def run_benchmark(
+    cfg: BenchmarkConfig,
+    out: str | Path,
+    log: Callable[[str], None] = print,
+    progress: Callable[..., object] | None = None,
+) -> dict:
+    """Run the whole benchmark; writes results.json, tables (Markdown and CSV) and figures.
+
+    Parameters
+    ----------
+    cfg : BenchmarkConfig
+    out : path-like
+        Run folder (data are generated into ``out/data`` and reused on the next run).
+    log : callable
+        Receives one line per stage.
+    progress : callable, optional
+        ``progress(iterable, desc=...)`` wrapper, e.g. ``tqdm.tqdm``.
+
+    Returns
+    -------
+    dict
+        The content of ``results.json``.
+    """
+    from meshtwin.benchmark.report import write_report
+
+    methods = [get_method(m) for m in (cfg.methods or method_names())]
+    cfg = dataclasses.replace(cfg, methods=tuple(m.name for m in methods))
+    wrap = progress or (lambda it, **_: it)
+    out = Path(out)
+    t_start = time.perf_counter()
+    timings: dict[str, float] = {}
+
+    t0 = time.perf_counter()
+    data = prepare_data(cfg, out, log)
+    timings["data"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    twins = None
+    if any(m.twin for m in methods):
+        use_mesh = any(m.twin == "mesh" for m in methods)
+        twins = simulate_twins(data, cfg, use_mesh, wrap, log)
+    timings["twins_and_simulation"] = time.perf_counter() - t0
+
+    out.mkdir(parents=True, exist_ok=True)
+    ctx = MethodContext(cfg, data, twins, out, log, wrap)
+    ranked = [run_method(m, ctx) for m in methods]
+    timings["methods"] = sum(r.seconds_total for r in ranked)
+
+    scores = score_methods(data, ranked)
+    results = Results(
+        scenarios={
+            s.name: {"seen": bool(s.seen), "n_test": int(s.test.size)} for s in data.scenarios
+        },
+        **scores,
+        method_seconds_per_test_sample={r.name: r.seconds_per_test_sample for r in ranked},
+        timings_s=dict(timings, total=time.perf_counter() - t_start),
+        config=dataclasses.asdict(cfg),
+        calibration={n: len(v) for n, v in data.calibration.items()},
+        fallbacks=dict(twins.fallbacks) if twins else {"ue_inside_mesh": 0, "no_paths": 0},
+        extra={"machine": machine_description()},
+    )
+    if twins is not None:
+        _explain(ctx, {r.name: r for r in ranked})
+    results.write(out / "results.json")
+    d = results.to_dict()
+    write_report(d, out)
+    return d
+
+
+def _explain(ctx: MethodContext, ranked: dict[str, MethodRankings]) -> None:
+    """The explainability figure of the first unseen test sample whose UE the twin sees."""
+    from PIL import Image
+
+    from meshtwin.explain import explain_sample
+    from meshtwin.tasks import measured_profiles
+
+    data, twins = ctx.data, ctx.twins
+    assert isinstance(twins, TwinPredictions)
+    seen = {s.name: s.seen for s in data.scenarios}
+    keys = data.test_keys
+    order = sorted(range(len(keys)), key=lambda i: seen[keys[i][0]])
+    pick = next((i for i in order if twins.twins[keys[i]].ue_seen), order[0])
+    key = keys[pick]
+    name, row = key
+    ds = data.dataset(name)
+    profiles = {
+        "measured (Eq. 1)": measured_profiles(ds.powers[row][None], data.l2.patterns)[0],
+        "DT point": twins.point_profiles[key],
+    }
+    if key in twins.mesh_profiles:
+        profiles["DT mesh"] = twins.mesh_profiles[key]
+    if "dt_point_adapt" in ranked:
+        fit = ranked["dt_point_adapt"].artefact
+        profiles["DT-Adapt (point)"] = fit.apply(twins.point_profiles[key][None])[0]
+    if "end_to_end" in ranked:
+        model, x_te, az_te = ranked["end_to_end"].artefact
+        profiles["end-to-end"] = model.predict(x_te[pick : pick + 1], az_te[pick : pick + 1])[0]
+    mesh_res = None
+    if any(get_method(m).twin == "mesh" for m in ranked):
+        from meshtwin.propagation.sionna_mesh import MeshSimulator
+
+        mesh_res = MeshSimulator(
+            twins.twins[key], ds.site.l2, ds.site.l1, mesh_config(ctx.cfg)
+        ).simulate()
+    with Image.open(ds.image_paths[row][-1]) as im:
+        rgb = np.asarray(im.convert("RGB"))
+    explain_sample(
+        twins.twins[key],
+        rgb,
+        profiles,
+        ctx.out,
+        mesh_res,
+        title=f"{name}, sample {int(ds.index[row])}",
+    )

@@ -1,0 +1,135 @@
+"""The benchmark's twin stage: a twin of every test and calibration sample, simulated once in
+point mode (the paper's reflectors) and once in mesh mode (Sionna RT), shared by all the twin
+methods.
+
+Fallback (documented and counted in ``results.json["fallbacks"]``): where the mesh mode cannot run
+(the UE antenna lies inside a mesh) or finds no path, the mesh rows use the point-mode profile.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from meshtwin.benchmark.protocol import BenchmarkConfig, BenchmarkData, SampleKey
+
+__all__ = ["TwinPredictions", "mesh_config", "simulate_twins"]
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class TwinPredictions:
+    """What the twin stage predicts for each sample.
+
+    Attributes
+    ----------
+    twins : dict of SampleKey -> DigitalTwin
+    point_profiles : dict of SampleKey -> ndarray, shape (180,)
+        Point-mode angular profiles (linear power).
+    mesh_profiles : dict of SampleKey -> ndarray, shape (180,)
+        Mesh-mode profiles (point-mode profile where the mesh mode fell back).
+    mesh_l2_rank, mesh_l1_rank : dict of SampleKey -> ndarray of int, shape (64,), (6,)
+        Beams ranked by the mesh mode's coherent beam powers, best first.
+    fallbacks : dict of str -> int
+        ``ue_inside_mesh`` and ``no_paths`` counts.
+    seconds : dict of str -> float
+        Total seconds spent building twins (``twin``) and in each simulator (``point``,
+        ``mesh``).
+    """
+
+    twins: dict
+    point_profiles: dict
+    mesh_profiles: dict
+    mesh_l2_rank: dict
+    mesh_l1_rank: dict
+    fallbacks: dict
+    seconds: dict
+
+    def seconds_per_twin(self, mode: str) -> float | None:
+        """Twin building plus ``mode``'s simulation [s] per twin (None if ``mode`` never ran)."""
+        if self.seconds.get(mode, 0.0) <= 0:
+            return None
+        return (self.seconds["twin"] + self.seconds[mode]) / max(len(self.twins), 1)
+
+
+def mesh_config(cfg: BenchmarkConfig):
+    """The mesh-mode solver settings of a run."""
+    from meshtwin.propagation.sionna_mesh import MeshConfig
+
+    return MeshConfig(max_depth=cfg.mesh_max_depth, samples_per_src=cfg.mesh_samples_per_src)
+
+
+def _ranks_of_profile(profile: NDArray, l2, l1) -> tuple[NDArray, NDArray]:
+    from meshtwin.tasks import rank_from_profiles
+
+    return (
+        rank_from_profiles(profile[None], l2.patterns)[0],
+        rank_from_profiles(profile[None], l1.patterns)[0],
+    )
+
+
+def simulate_twins(
+    data: BenchmarkData,
+    cfg: BenchmarkConfig,
+    use_mesh: bool,
+    wrap: Callable = lambda it, **_: it,
+    log: Callable[[str], None] = print,
+) -> TwinPredictions:
+    """Build and simulate the twin of every test and calibration sample.
+
+    Parameters
+    ----------
+    data : BenchmarkData
+    cfg : BenchmarkConfig
+        Perception backend, noise preset and mesh-mode settings.
+    use_mesh : bool
+        Also run the mesh mode.
+    wrap : callable
+        ``wrap(iterable, desc=...)`` progress wrapper.
+    log : callable
+    """
+    from meshtwin.propagation.point_reflector import simulate_point
+    from meshtwin.propagation.sionna_mesh import MeshSimulator, UEInsideMeshError
+    from meshtwin.workflows import twin_for_sample
+
+    l2, l1 = data.l2, data.l1
+    sim_cfg = mesh_config(cfg)
+    twins, point, mesh, rank2, rank1 = {}, {}, {}, {}, {}
+    flags = {"ue_inside_mesh": 0, "no_paths": 0}
+    seconds = {"twin": 0.0, "point": 0.0, "mesh": 0.0}
+    for s in data.scenarios:
+        rows = np.union1d(s.test, data.calibration.get(s.name, np.zeros(0, int)))
+        for r in wrap(rows, desc=f"twins {s.name}"):
+            key: SampleKey = (s.name, int(r))
+            ta = time.perf_counter()
+            twin = twin_for_sample(s.ds, int(r), cfg.perception, cfg.noise, 0)
+            twins[key] = twin
+            tb = time.perf_counter()
+            point[key] = simulate_point(twin, l2.patterns, l1.patterns).profile
+            tc = time.perf_counter()
+            seconds["twin"] += tb - ta
+            seconds["point"] += tc - tb
+            if not use_mesh:
+                continue
+            try:
+                res = MeshSimulator(twin, l2, l1, sim_cfg).simulate()
+            except UEInsideMeshError:
+                flags["ue_inside_mesh"] += 1
+                res = None
+            seconds["mesh"] += time.perf_counter() - tc
+            if res is None or res.num_paths == 0:
+                flags["no_paths"] += int(res is not None)
+                mesh[key] = point[key]
+                rank2[key], rank1[key] = _ranks_of_profile(point[key], l2, l1)
+            else:
+                mesh[key] = res.profile
+                rank2[key] = np.argsort(-res.l2_powers, kind="stable")
+                rank1[key] = np.argsort(-res.l1_powers, kind="stable")
+    log(
+        f"twins: {len(twins)} twins built and simulated"
+        + (f" (fallbacks: {flags})" if any(flags.values()) else "")
+    )
+    return TwinPredictions(twins, point, mesh, rank2, rank1, flags, seconds)

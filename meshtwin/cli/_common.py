@@ -1,0 +1,162 @@
+"""What several ``meshtwin`` commands share: the help formatter, parent parsers for the options
+more than one command declares, and argument converters.
+
+Each ``*_options`` function returns a fresh parent parser (``add_help=False``) to pass to
+``add_parser(..., parents=[...])``; a fresh one per call, because argparse shares the parent's
+actions with the child and ``set_defaults`` would otherwise leak between commands.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+
+__all__ = [
+    "HelpFormatter",
+    "onnx_model_options",
+    "out_option",
+    "parse_latlon",
+    "perception_options",
+    "samples_option",
+    "seed_option",
+    "simulator_options",
+    "site_option",
+]
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Descriptions and epilogs as written; each sub-command's help on the command's own line.
+
+    argparse measures sub-command names without their extra indent, so a long name (such as
+    ``selfcheck``) pushed its help onto the next line; this formatter counts the indent.
+    """
+
+    def add_argument(self, action: argparse.Action) -> None:
+        super().add_argument(action)
+        if action.help is not argparse.SUPPRESS:
+            for sub in self._iter_indented_subactions(action):
+                width = len(self._format_action_invocation(sub)) + self._current_indent
+                self._action_max_length = max(self._action_max_length, width)
+
+
+def _parent(title: str | None = None) -> tuple[argparse.ArgumentParser, argparse._ActionsContainer]:
+    parser = argparse.ArgumentParser(add_help=False)
+    return parser, (parser.add_argument_group(title) if title else parser)
+
+
+def parse_latlon(text: str) -> tuple[float, float]:
+    """``"LAT,LON"`` in degrees -> (latitude, longitude); an argparse ``type``."""
+    try:
+        lat, lon = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected LAT,LON in degrees (e.g. 33.4203,-111.9291), got {text!r}"
+        ) from None
+    return lat, lon
+
+
+def out_option(help: str, *, default: str | None = None) -> argparse.ArgumentParser:
+    """``--out DIR``: required unless a default is given."""
+    parser, _ = _parent()
+    parser.add_argument(
+        "--out", required=default is None, default=default, metavar="DIR", help=help
+    )
+    return parser
+
+
+def site_option(help: str, *, group: str | None = None) -> argparse.ArgumentParser:
+    """``--site SITE_FILE``: a site file (BS pose, camera, codebooks).
+
+    ``group`` names the help section to list it in (merged with the command's section of the
+    same title); default the plain options.
+    """
+    parser, container = _parent(group)
+    container.add_argument("--site", metavar="SITE_FILE", help=help)
+    return parser
+
+
+def seed_option(
+    help: str, *, default: int | None = 0, group: str | None = None
+) -> argparse.ArgumentParser:
+    """``--seed S``, an integer; ``group`` as for :func:`site_option`."""
+    parser, container = _parent(group)
+    container.add_argument("--seed", type=int, default=default, metavar="S", help=help)
+    return parser
+
+
+def samples_option(help: str) -> argparse.ArgumentParser:
+    """``--samples N``, an integer without default (None: the command's own)."""
+    parser, _ = _parent()
+    parser.add_argument("--samples", type=int, metavar="N", help=help)
+    return parser
+
+
+def perception_options(
+    choices: Sequence[str], default: str | None, help: str
+) -> argparse.ArgumentParser:
+    """``--perception`` (the backend, among ``choices``) and ``--noise PRESET``."""
+    parser, group = _parent("perception")
+    group.add_argument("--perception", choices=list(choices), default=default, help=help)
+    group.add_argument(
+        "--noise",
+        default="mild",
+        metavar="PRESET",
+        help="noise preset of --perception noisy: clean (exact oracle), mild or harsh "
+        "(depth, mask and class errors of increasing size; default mild)",
+    )
+    return parser
+
+
+def simulator_options() -> argparse.ArgumentParser:
+    """``--mode {point,mesh}`` and ``--max-depth D``: which simulator, and its depth."""
+    parser, group = _parent("simulator")
+    group.add_argument(
+        "--mode",
+        choices=["point", "mesh"],
+        default="point",
+        help="point: the paper's point reflectors (Alg. 1, default); mesh: Sionna RT on the "
+        "twin's meshes",
+    )
+    group.add_argument(
+        "--max-depth",
+        type=int,
+        default=2,
+        metavar="D",
+        help="interactions (reflections, scattering, diffraction) per path in mesh mode "
+        "(default 2)",
+    )
+    return parser
+
+
+def onnx_model_options() -> argparse.ArgumentParser:
+    """The model files of the ``onnx`` perception backend."""
+    parser, group = _parent("ONNX models (for --perception onnx)")
+    group.add_argument(
+        "--depth-model", metavar="F", help="ONNX depth model (required by the onnx backend)"
+    )
+    group.add_argument(
+        "--depth-kind",
+        choices=["relative", "metric"],
+        default="relative",
+        help="what the depth model predicts: relative inverse depth (Depth Anything V2; "
+        "scaled with the ground plane; default) or metric depth in metres (PixelFormer-like)",
+    )
+    group.add_argument(
+        "--detector",
+        metavar="F",
+        help="ONNX YOLOv8/YOLO11 detector or -seg export (COCO classes); without it, "
+        "only --semantic finds objects",
+    )
+    group.add_argument(
+        "--segmenter",
+        metavar="ENCODER,DECODER",
+        help="Segment Anything encoder and decoder ONNX files, comma-separated, "
+        "prompted with the detections (needs --detector)",
+    )
+    group.add_argument(
+        "--semantic",
+        metavar="F",
+        help="ONNX semantic segmentation model for classes COCO lacks (tree, pole, "
+        "building); without it geometric rules are used",
+    )
+    return parser

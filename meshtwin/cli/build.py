@@ -1,0 +1,171 @@
+"""``meshtwin build``: the digital twin of one camera image."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from meshtwin.cli._common import (
+    HelpFormatter,
+    onnx_model_options,
+    out_option,
+    parse_latlon,
+    perception_options,
+    seed_option,
+    site_option,
+)
+
+__all__ = ["add_parser", "run"]
+
+_DESCRIPTION = """\
+Build the digital twin of one camera image: perception (depth, instances,
+classes), back-projection, the paper's point reflectors, one mesh with a radio
+material per object, and the ground. Writes twin.json, twin.glb, meshes/*.ply
+and a Sionna RT scene (sionna/scene.xml) into --out. Either a dataset sample
+(DATASET_DIR --index I) or a single photo (--image, --ue-gps, --site).
+"""
+
+_EPILOG = """\
+examples:
+  meshtwin build data/synth31 --index 12 --out runs/twin
+  meshtwin build data/synth31 --index 12 --perception noisy --noise harsh --out runs/twin
+  meshtwin build --image photo.jpg --ue-gps 33.4203,-111.9291 --site site.json \\
+      --depth-model depth.onnx --detector yolo11n.onnx --out runs/photo
+"""
+
+
+_INPUT = "input: a dataset sample or a single photo"
+
+
+def _input_options() -> argparse.ArgumentParser:
+    """What to build the twin of: a dataset sample or a photo."""
+    parser = argparse.ArgumentParser(add_help=False)
+    group = parser.add_argument_group(_INPUT)
+    group.add_argument(
+        "dataset",
+        nargs="?",
+        metavar="DATASET_DIR",
+        help="DeepSense-layout scenario folder (real or synthetic)",
+    )
+    group.add_argument(
+        "--index",
+        type=int,
+        metavar="I",
+        help="sample index (the CSV's 'index' column) of DATASET_DIR",
+    )
+    group.add_argument("--image", metavar="IMG", help="a single photo instead of a dataset sample")
+    group.add_argument(
+        "--ue-gps", type=parse_latlon, metavar="LAT,LON", help="UE GPS fix for --image, in degrees"
+    )
+    return parser
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Declare ``build`` and its options."""
+    p = subparsers.add_parser(
+        "build",
+        help="build the twin of one image: meshes, point reflectors, exports",
+        description=_DESCRIPTION,
+        epilog=_EPILOG,
+        formatter_class=HelpFormatter,
+        parents=[
+            _input_options(),
+            site_option(
+                "site file (BS pose, camera, codebook); required with --image, "
+                "default DATASET_DIR/site.json",
+                group=_INPUT,
+            ),
+            out_option("folder to write the twin to (replaced as a whole)"),
+            perception_options(
+                ["oracle", "noisy", "onnx"],
+                None,
+                "perception backend: oracle (ground-truth sidecars of synthetic data), "
+                "noisy (oracle degraded by --noise), onnx (your model files); default "
+                "oracle for a dataset sample, onnx for --image",
+            ),
+            seed_option("seed of the noisy backend (default 0)", group="perception"),
+            onnx_model_options(),
+        ],
+    )
+    mesh = p.add_argument_group("meshing")
+    mesh.add_argument(
+        "--mesh-method",
+        choices=["grid", "box"],
+        default="grid",
+        help="grid: depth-grid meshes (default); box: upright boxes",
+    )
+    mesh.add_argument(
+        "--solid",
+        action="store_true",
+        help="extrude each surface into a closed solid by a class-prior thickness",
+    )
+    mesh.add_argument(
+        "--triangle-budget",
+        type=int,
+        default=1500,
+        metavar="N",
+        help="maximum triangles per object mesh (default 1500)",
+    )
+    p.set_defaults(func=run)
+    return p
+
+
+def _models(args: argparse.Namespace):
+    """The ONNX model files named on the command line; None without --depth-model."""
+    from meshtwin.workflows import OnnxModelFiles
+
+    if not args.depth_model:
+        return None
+    return OnnxModelFiles(
+        depth_model=args.depth_model,
+        depth_kind=args.depth_kind,
+        detector=args.detector or None,
+        segmenter=tuple(args.segmenter.split(",")) if args.segmenter else None,
+        semantic=args.semantic or None,
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Perceive, build and save the twin; print its summary and the time per stage."""
+    import time
+
+    from meshtwin.reconstruct.meshing import MeshConfig
+    from meshtwin.workflows import BuildError, build_and_save, perceive
+
+    t0 = time.perf_counter()
+    try:
+        inputs = perceive(
+            dataset=args.dataset,
+            index=args.index,
+            image=args.image,
+            ue_gps=args.ue_gps,
+            site=args.site,
+            perception=args.perception,
+            noise=args.noise,
+            seed=args.seed,
+            models=_models(args),
+        )
+        config = MeshConfig(
+            method=args.mesh_method, solid=args.solid, triangle_budget=args.triangle_budget
+        )
+        built = build_and_save(inputs, args.out, config)
+    except (BuildError, ValueError, FileNotFoundError) as err:
+        print(f"meshtwin build: {err}", file=sys.stderr)
+        return 2
+    t_end = time.perf_counter()
+    for message in built.warnings:
+        print(f"meshtwin build: warning: {message}", file=sys.stderr)
+    s = built.summary
+    per_class = ", ".join(f"{n} {c}" for c, n in s["objects_per_class"].items()) or "none"
+    print(
+        f"meshtwin build: {s['objects']} objects ({per_class}); {s['reflectors']} point "
+        f"reflectors; {s['meshes']} meshes, {s['triangles']} triangles; "
+        f"{s['skipped_meshes']} too small to mesh; UE {'seen' if s['ue_seen'] else 'not seen'}"
+    )
+    print(
+        "meshtwin build: time per stage: "
+        + ", ".join(f"{k} {v:.2f} s" for k, v in built.timings_s.items())
+        + f"; total {t_end - t0:.2f} s"
+    )
+    print(f"meshtwin build: wrote {args.out}/twin.json, twin.glb, meshes/, sionna/scene.xml")
+    return 0

@@ -1,0 +1,67 @@
+"""``meshtwin demo``: the whole benchmark at reduced size, with a report."""
+
+from __future__ import annotations
+
+import argparse
+
+from meshtwin.cli._common import HelpFormatter, out_option, samples_option
+
+__all__ = ["add_parser", "run"]
+
+_DESCRIPTION = """\
+Generate the four synthetic scenarios at reduced size (cached between runs),
+build twins, run every method (GPS-LoS, end-to-end, DT point, DT-Adapt, DT-mesh,
+DT-mesh-Adapt, DT-mesh-Calibrated), print the paper's three tables and write
+report.md, results.json and figures into --out.
+"""
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Declare ``demo`` and its options."""
+    p = subparsers.add_parser(
+        "demo",
+        help="the whole benchmark at reduced size, with a report (make demo)",
+        description=_DESCRIPTION,
+        formatter_class=HelpFormatter,
+        parents=[
+            out_option("run folder (default runs/demo)", default="runs/demo"),
+            samples_option("samples per scenario (default 80)"),
+        ],
+    )
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the benchmark with a progress bar, then print its three tables."""
+    import dataclasses
+    import time
+    from pathlib import Path
+
+    from tqdm import tqdm
+
+    from meshtwin.benchmark import demo_config, run_benchmark
+
+    cfg = demo_config()
+    if args.samples:
+        cfg = dataclasses.replace(cfg, samples_per_scenario=args.samples)
+    t0 = time.perf_counter()
+    print(
+        f"meshtwin demo: the benchmark at reduced size ({cfg.samples_per_scenario} samples per "
+        f"scenario at {cfg.image_size[0]}x{cfg.image_size[1]}, {cfg.seeds} seeds) -> {args.out}"
+    )
+    run_benchmark(
+        cfg,
+        args.out,
+        log=lambda m: print(f"meshtwin demo: {m}", flush=True),
+        progress=lambda it, desc="": tqdm(it, desc=desc, leave=False),
+    )
+    out = Path(args.out)
+    for name in ("table1_dba", "table2_l1_accuracy", "table3_l2_power_loss_db"):
+        print()
+        print((out / f"{name}.md").read_text())
+    print(
+        f"meshtwin demo: done in {time.perf_counter() - t0:.0f} s; report: {out / 'report.md'}, "
+        f"results: {out / 'results.json'}"
+    )
+    return 0

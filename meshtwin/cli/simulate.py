@@ -1,0 +1,66 @@
+"""``meshtwin simulate``: simulate a saved twin at its UE position."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from meshtwin.cli._common import HelpFormatter, out_option, simulator_options, site_option
+
+__all__ = ["add_parser", "run"]
+
+_DESCRIPTION = """\
+Simulate the channel of a saved twin at its UE position, with the paper's point
+reflectors (--mode point) or Sionna RT on the meshes (--mode mesh). Writes
+result.json, result.npz and profile.png into --out.
+"""
+
+_EPILOG = """\
+examples:
+  meshtwin simulate runs/twin --out runs/sim
+  meshtwin simulate runs/twin --mode mesh --max-depth 3 --out runs/sim_mesh
+"""
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Declare ``simulate`` and its options."""
+    p = subparsers.add_parser(
+        "simulate",
+        help="simulate a saved twin: profile, L2/L1 beam powers, paths",
+        description=_DESCRIPTION,
+        epilog=_EPILOG,
+        formatter_class=HelpFormatter,
+        parents=[
+            out_option("folder for the results (created; its three files are replaced)"),
+            site_option("site file with the codebook (default: the one the twin recorded)"),
+            simulator_options(),
+        ],
+    )
+    p.add_argument("twin", metavar="TWIN_DIR", help="folder written by meshtwin build")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    """Simulate, write the three files and print the best beams."""
+    from meshtwin.propagation.sionna_mesh import UEInsideMeshError
+    from meshtwin.simulate_run import simulate_saved_twin, write_simulation
+    from meshtwin.workflows import BuildError
+
+    try:
+        sim = simulate_saved_twin(
+            args.twin, mode=args.mode, max_depth=args.max_depth, site_file=args.site
+        )
+    except (BuildError, FileNotFoundError, ValueError, UEInsideMeshError) as err:
+        print(f"meshtwin simulate: {err}", file=sys.stderr)
+        return 2
+    d = write_simulation(sim, args.out)
+    print(
+        f"meshtwin simulate: {sim.mode} mode, {sim.result.num_paths} paths, best L2 beam "
+        f"{d['best_l2_beam']} (0-based), best L1 beam {d['best_l1_beam']}, {sim.seconds:.2f} s"
+    )
+    for flag in sim.flags:
+        print(f"meshtwin simulate: warning: {flag.replace('_', ' ')}", file=sys.stderr)
+    print(f"meshtwin simulate: wrote {Path(args.out)}/result.json, result.npz, profile.png")
+    return 0

@@ -1,0 +1,110 @@
+"""``meshtwin synth``: generate a synthetic scenario in the DeepSense 6G layout."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from meshtwin.cli._common import HelpFormatter, out_option, samples_option, seed_option
+
+__all__ = ["add_parser", "run"]
+
+_DESCRIPTION = """\
+Generate a synthetic scenario: for each sample, ray trace the UE -> BS channel
+with Sionna RT on the true world (line of sight, reflections, diffuse
+scattering, diffraction), form the 64 beam powers with noise, render the camera
+image and the ground-truth depth/instance/class images, and write everything in
+the DeepSense 6G layout. Rerunning resumes: finished samples are skipped, and an
+interrupt loses nothing already written.
+"""
+
+_EPILOG = """\
+example:
+  meshtwin synth scenes/synth31.json --out data/synth31 --samples 40
+"""
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Declare ``synth`` and its options."""
+    p = subparsers.add_parser(
+        "synth",
+        help="generate a synthetic scenario in the DeepSense 6G layout",
+        description=_DESCRIPTION,
+        epilog=_EPILOG,
+        formatter_class=HelpFormatter,
+        parents=[
+            out_option("scenario folder to write (created; an existing one is resumed)"),
+            samples_option("number of samples (default: the scenario's)"),
+            seed_option("random seed (default: the scenario's)", default=None),
+        ],
+    )
+    p.add_argument(
+        "scenario", metavar="SCENARIO_FILE", help="scenario JSON file (see scenes/README.md)"
+    )
+    p.add_argument(
+        "--width", type=int, metavar="W", help="image width in pixels (default: the scenario's)"
+    )
+    p.add_argument(
+        "--height", type=int, metavar="H", help="image height in pixels (default: the scenario's)"
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        metavar="K",
+        help="worker processes (default: 2, or fewer CPU cores); 1 runs in-process",
+    )
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    """Load the scenario with the overrides given, and generate it with a progress bar."""
+    from tqdm import tqdm
+
+    from meshtwin.synth.generate import generate_scenario
+    from meshtwin.synth.scenario import ScenarioError, load_scenario
+
+    overrides = {
+        "num_samples": args.samples,
+        "seed": args.seed,
+        "image_width_px": args.width,
+        "image_height_px": args.height,
+    }
+    changes = {k: v for k, v in overrides.items() if v is not None}
+    try:
+        scenario = load_scenario(args.scenario)
+        if changes:
+            scenario = scenario.with_overrides(**changes)
+    except (ScenarioError, FileNotFoundError) as err:
+        print(f"meshtwin synth: {err}", file=sys.stderr)
+        return 2
+    if args.workers is not None and args.workers < 1:
+        print("meshtwin synth: --workers must be >= 1", file=sys.stderr)
+        return 2
+    print(
+        f"meshtwin synth: {scenario.name}: {scenario.num_samples} samples at "
+        f"{scenario.image.width_px}x{scenario.image.height_px} -> {args.out}"
+    )
+    with tqdm(total=scenario.num_samples, unit="sample", desc=scenario.name) as bar:
+        try:
+            summary = generate_scenario(
+                scenario, args.out, workers=args.workers, progress=bar.update
+            )
+        except KeyboardInterrupt:
+            bar.close()
+            print(
+                "meshtwin synth: interrupted; finished samples are kept, rerun to resume",
+                file=sys.stderr,
+            )
+            return 130
+    t = summary["mean_timings_s_per_sample"]
+    print(
+        f"meshtwin synth: wrote {summary['written']} samples, skipped {summary['skipped']} "
+        f"already finished; {summary['samples_per_minute']:.1f} samples/min; per sample "
+        f"ray tracing {t['ray_tracing']:.2f} s, render {t['render']:.2f} s, I/O {t['io']:.2f} s"
+    )
+    print(
+        f"meshtwin synth: line of sight blocked in {100 * summary['los_blocked_share']:.1f} % "
+        f"of {summary['num_samples']} samples ({summary['num_passes']} passes)"
+    )
+    return 0

@@ -1,0 +1,209 @@
+"""Simulate a saved twin at its UE position and write the result; plot angular profiles.
+
+What ``meshtwin simulate`` runs, with typed arguments: :func:`simulate_saved_twin` computes,
+:func:`write_simulation` writes ``result.json``, ``result.npz`` and ``profile.png``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from meshtwin._io import atomic_write
+
+if TYPE_CHECKING:
+    from meshtwin.beams.codebook import Codebook
+    from meshtwin.propagation.base import SimulationResult
+    from meshtwin.twin import DigitalTwin
+
+__all__ = [
+    "SimulationRun",
+    "make_simulator",
+    "plot_profile",
+    "simulate_saved_twin",
+    "write_simulation",
+]
+
+
+def plot_profile(path: str | os.PathLike[str], curves: Mapping[str, ArrayLike], title: str) -> None:
+    """Write a PNG of one or more angular profiles, each scaled to unit peak.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        PNG file to write.
+    curves : mapping of str to array_like, shape (180,)
+        Label -> profile on the angular grid (-90..89 deg), linear.
+    title : str
+    """
+    from meshtwin._plot import pyplot, save_figure
+    from meshtwin.beams import angle_grid_deg
+
+    fig, ax = pyplot().subplots(figsize=(7, 3.2), dpi=120)
+    for label, prof in curves.items():
+        p = np.asarray(prof, dtype=float)
+        peak = np.max(np.abs(p))
+        ax.plot(angle_grid_deg(), p / peak if peak > 0 else p, label=label)
+    ax.set_xlabel("azimuth from boresight [deg] (+ = left)")
+    ax.set_ylabel("profile / peak")
+    ax.set_xlim(-90, 89)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def make_simulator(
+    mode: str, twin: DigitalTwin, l2: Codebook, l1: Codebook, max_depth: int = 2
+) -> Callable[[], SimulationResult]:
+    """A function that simulates the twin at its UE position.
+
+    Parameters
+    ----------
+    mode : {"point", "mesh"}
+        ``"point"``: the paper's point reflectors (Alg. 1); ``"mesh"``: Sionna RT on the twin's
+        meshes (the scene is loaded here, once).
+    twin : DigitalTwin
+    l2, l1 : Codebook
+        The L2 and L1 codebooks whose beam powers are predicted.
+    max_depth : int
+        Interactions per path in mesh mode.
+
+    Returns
+    -------
+    callable
+        ``() -> SimulationResult``. In mesh mode it raises
+        :class:`~meshtwin.propagation.sionna_mesh.UEInsideMeshError` when the UE is inside a mesh.
+    """
+    if mode == "point":
+        from meshtwin.propagation.point_reflector import simulate_point
+
+        return lambda: simulate_point(twin, l2.patterns, l1.patterns)
+    from meshtwin.propagation.sionna_mesh import MeshConfig, MeshSimulator
+
+    sim = MeshSimulator(twin, l2, l1, MeshConfig(max_depth=max_depth))
+    return sim.simulate
+
+
+@dataclasses.dataclass(frozen=True)
+class SimulationRun:
+    """One simulation of a saved twin.
+
+    Attributes
+    ----------
+    twin_dir : str
+        The twin's folder, as given.
+    mode : {"point", "mesh"}
+    result : SimulationResult
+    seconds : float
+        Wall time of the simulation alone [s].
+    flags : tuple of str
+        ``"no_paths"`` (nothing reaches the BS), ``"twin_without_objects"``.
+    """
+
+    twin_dir: str
+    mode: str
+    result: SimulationResult
+    seconds: float
+    flags: tuple[str, ...]
+
+    def to_dict(self) -> dict:
+        """The content of ``result.json``: the result's dict with ``seconds`` and ``flags``."""
+        d = self.result.to_dict()
+        d["seconds"] = self.seconds
+        d["flags"] = list(self.flags)
+        return d
+
+
+def simulate_saved_twin(
+    twin_dir: str | os.PathLike[str],
+    *,
+    mode: str = "point",
+    max_depth: int = 2,
+    site_file: str | None = None,
+) -> SimulationRun:
+    """Load a twin written by ``meshtwin build`` and simulate it at its UE position.
+
+    Parameters
+    ----------
+    twin_dir : str or PathLike
+        Folder written by :meth:`DigitalTwin.save`.
+    mode : {"point", "mesh"}
+        See :func:`make_simulator`.
+    max_depth : int
+        Interactions per path in mesh mode.
+    site_file : str, optional
+        Site file with the codebooks; default the site the twin recorded.
+
+    Returns
+    -------
+    SimulationRun
+
+    Raises
+    ------
+    meshtwin.workflows.BuildError
+        The twin records no site and no ``site_file`` is given.
+    FileNotFoundError, ValueError
+        Not a saved twin, or a bad site file.
+    meshtwin.propagation.sionna_mesh.UEInsideMeshError
+        Mesh mode with the UE inside a mesh.
+    """
+    from meshtwin.twin import DigitalTwin
+    from meshtwin.workflows import codebooks_of_twin
+
+    twin = DigitalTwin.load(twin_dir)
+    l2, l1 = codebooks_of_twin(twin, site_file)
+    t0 = time.perf_counter()
+    result = make_simulator(mode, twin, l2, l1, max_depth)()
+    elapsed = time.perf_counter() - t0
+    flags = [] if result.num_paths else ["no_paths"]
+    if not twin.objects:
+        flags.append("twin_without_objects")
+    return SimulationRun(str(twin_dir), mode, result, elapsed, tuple(flags))
+
+
+def write_simulation(run: SimulationRun, out_dir: str | os.PathLike[str]) -> dict:
+    """Write ``result.json``, ``result.npz`` and ``profile.png`` of a simulation into a folder.
+
+    Parameters
+    ----------
+    run : SimulationRun
+    out_dir : str or PathLike
+        Created if missing; the three files are replaced.
+
+    Returns
+    -------
+    dict
+        The content of ``result.json`` (:meth:`SimulationRun.to_dict`).
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    result = run.result
+    d = run.to_dict()
+    with atomic_write(out / "result.json") as f:
+        json.dump(d, f, indent=1)
+    with atomic_write(out / "result.npz", "wb") as f:
+        np.savez(
+            f,
+            profile=result.profile,
+            l2_powers=result.l2_powers,
+            l1_powers=result.l1_powers,
+            path_azimuth_deg=result.path_azimuth_deg,
+            path_power=result.path_power,
+            path_delay_s=result.path_delay_s,
+        )
+    plot_profile(
+        out / "profile.png",
+        {f"{run.mode} mode": result.profile},
+        f"{run.twin_dir}: best L2 beam {d['best_l2_beam']}, L1 beam {d['best_l1_beam']}",
+    )
+    return d
