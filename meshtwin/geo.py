@@ -41,6 +41,19 @@ def geodetic_to_ecef(lat_deg: ArrayLike, lon_deg: ArrayLike, height_m: ArrayLike
     -------
     ndarray, shape (..., 3), float64
         ECEF x, y, z [m].
+
+    Examples
+    --------
+    On the equator at the prime meridian x is the semi-major axis a; at the pole z is the
+    semi-minor axis b:
+
+    >>> import numpy as np
+    >>> np.round(geodetic_to_ecef(0.0, 0.0), 3).tolist()
+    [6378137.0, 0.0, 0.0]
+    >>> np.round(geodetic_to_ecef(90.0, 0.0), 3).tolist()
+    [0.0, 0.0, 6356752.314]
+    >>> geodetic_to_ecef([33.42, 33.43], [-111.93, -111.93]).shape
+    (2, 3)
     """
     lat = np.radians(np.asarray(lat_deg, dtype=np.float64))
     lon = np.radians(np.asarray(lon_deg, dtype=np.float64))
@@ -66,6 +79,14 @@ def ecef_to_geodetic(xyz_m: ArrayLike) -> tuple[NDArray, NDArray, NDArray]:
     Returns
     -------
     lat_deg, lon_deg, height_m : ndarray, shape (...)
+
+    Examples
+    --------
+    The inverse of :func:`geodetic_to_ecef`, to float64 precision:
+
+    >>> lat, lon, h = ecef_to_geodetic(geodetic_to_ecef(33.42, -111.93, 350.0))
+    >>> print(f"{float(lat):.9f} {float(lon):.9f} {float(h):.6f}")
+    33.420000000 -111.930000000 350.000000
     """
     xyz = np.asarray(xyz_m, dtype=np.float64)
     x, y, z = xyz[..., 0], xyz[..., 1], xyz[..., 2]
@@ -125,6 +146,21 @@ def latlon_to_enu(
     ndarray, shape (..., 3), float64
         East, north, up [m]. Points on the ellipsoid away from the origin have a small negative
         up component (Earth curvature: about -0.31 m at 2 km).
+
+    Examples
+    --------
+    A point 0.001 deg north of the origin lies about 111 m north of it (one degree of latitude
+    is about 111 km), and 1 mm below the tangent plane:
+
+    >>> east, north, up = latlon_to_enu(33.421, -111.93, 33.42, -111.93)
+    >>> print(f"{abs(east):.3f} {north:.3f} {up:.3f}")
+    0.000 110.912 -0.001
+
+    0.01 deg of longitude is cos(33.42 deg) times shorter than 0.01 deg of latitude:
+
+    >>> east, north, up = latlon_to_enu(33.42, -111.92, 33.42, -111.93)
+    >>> print(f"{east:.1f}")
+    930.1
     """
     lat = np.asarray(lat_deg, dtype=np.float64)
     lon = np.asarray(lon_deg, dtype=np.float64)
@@ -158,6 +194,21 @@ def enu_to_latlon(
     Returns
     -------
     lat_deg, lon_deg, height_m : ndarray, shape (...)
+
+    Examples
+    --------
+    A round trip GPS -> ENU -> GPS recovers the point to 1e-9 deg and its height:
+
+    >>> enu = latlon_to_enu(33.4215, -111.929, 33.42, -111.93, height_m=3.0)
+    >>> lat, lon, h = enu_to_latlon(enu, 33.42, -111.93)
+    >>> bool(abs(lat - 33.4215) < 1e-9 and abs(lon - (-111.929)) < 1e-9), round(float(h), 6)
+    (True, 3.0)
+
+    A 2-D position is a point on the ground (at the reference height):
+
+    >>> lat, lon, h = enu_to_latlon([0.0, 110.912], 33.42, -111.93)
+    >>> print(f"{float(lat):.6f} {float(lon):.6f} {abs(float(h)):.6f}")
+    33.421000 -111.930000 0.000000
     """
     enu = np.asarray(enu_m, dtype=np.float64)
     if enu.ndim == 0 or enu.shape[-1] not in (2, 3):

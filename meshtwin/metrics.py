@@ -49,6 +49,15 @@ def best_beam(powers: ArrayLike) -> NDArray:
     -------
     ndarray of int, shape (num_samples,)
         ``nanargmax`` per row, :data:`MISSING_BEAM` where the whole row is NaN.
+
+    Examples
+    --------
+    NaN powers are never the best beam; a row without any finite power gets -1:
+
+    >>> import numpy as np
+    >>> powers = np.array([[1.0, 4.0, 2.0], [np.nan, np.nan, np.nan], [3.0, np.nan, 1.0]])
+    >>> best_beam(powers).tolist()
+    [1, -1, 0]
     """
     p = np.asarray(powers, dtype=np.float64)
     if p.ndim != 2:
@@ -68,6 +77,11 @@ def rank_beams(scores: ArrayLike) -> NDArray:
     Returns
     -------
     ndarray of int, shape (num_samples, num_beams)
+
+    Examples
+    --------
+    >>> rank_beams([[0.1, 0.7, 0.2], [0.5, 0.5, float("nan")]]).tolist()
+    [[1, 2, 0], [0, 1, 2]]
     """
     s = np.asarray(scores, dtype=np.float64)
     if s.ndim != 2:
@@ -123,6 +137,29 @@ def dba_score(
     Returns
     -------
     float in [0, 1]
+
+    Examples
+    --------
+    A perfect ranking scores 1; predictions ``delta`` beams or more away from the truth score 0:
+
+    >>> import numpy as np
+    >>> true = np.array([10, 20, 30])
+    >>> ranked = np.stack([true, true + 1, true - 1], axis=1)
+    >>> dba_score(ranked, true)
+    1.0
+    >>> dba_score(ranked + 6, true)
+    0.0
+
+    Each Y_K credits the closest of the first K predictions: 2, 1 and 0 beams off give
+    Y_1 = 0.6, Y_2 = 0.8, Y_3 = 1:
+
+    >>> round(dba_score([[12, 11, 10]], [10]), 3)
+    0.8
+
+    A sample without a true beam (-1) is skipped:
+
+    >>> dba_score([[10, 11, 9], [3, 4, 5]], [10, -1])
+    1.0
     """
     if int(max_k) < 1 or not float(delta) > 0:
         raise ValueError(f"dba_score: need max_k >= 1 and delta > 0, got {max_k}, {delta}")
@@ -150,6 +187,14 @@ def dba_by_group(
     ranked_pred, true_beam : see :func:`dba_score`
     groups : array_like, shape (num_samples,)
         Group label per sample (converted to ``str`` for the keys).
+
+    Examples
+    --------
+    The pooled score weighs the groups by their sample counts (here one sample each):
+
+    >>> scores = dba_by_group([[10, 11, 9], [20, 21, 22]], [10, 25], ["a", "b"])
+    >>> {str(name): round(value, 3) for name, value in scores.items()}
+    {'a': 1.0, 'b': 0.2, 'overall': 0.6}
     """
     g = np.asarray(groups).astype(str)
     pred = np.asarray(ranked_pred)
@@ -169,6 +214,12 @@ def top_k_accuracy(ranked_pred: ArrayLike, true_beam: ArrayLike, k: int = 1) -> 
     """Share of samples whose true beam is among the first ``k`` predictions.
 
     Samples with a negative (missing) true beam are skipped.
+
+    Examples
+    --------
+    >>> ranked = [[2, 0, 1], [1, 2, 0]]
+    >>> [top_k_accuracy(ranked, [0, 0], k) for k in (1, 2, 3)]
+    [0.0, 0.5, 1.0]
     """
     if int(k) < 1:
         raise ValueError(f"top_k_accuracy: k must be >= 1, got {k}")
@@ -193,6 +244,25 @@ def power_loss_db(powers: ArrayLike, ranked_pred: ArrayLike, k: int = 1) -> NDAr
     ndarray, shape (num_samples,)
         Loss >= 0 [dB]; ``inf`` when every chosen beam measured exactly 0; NaN when the loss is
         undefined (no finite power among the top-k, or none at all).
+
+    Examples
+    --------
+    Picking the best beam loses 0 dB; picking a beam with half the best power loses 3 dB, unless
+    the best beam is among the top-k that are measured:
+
+    >>> import numpy as np
+    >>> powers = np.array([[1.0, 10.0, 5.0], [2.0, 1.0, 0.2]])
+    >>> power_loss_db(powers, rank_beams(powers)).tolist()
+    [0.0, 0.0]
+    >>> np.round(power_loss_db(powers, [[2, 1], [1, 0]]), 3).tolist()
+    [3.01, 3.01]
+    >>> power_loss_db(powers, [[2, 1], [1, 0]], k=2).tolist()
+    [0.0, 0.0]
+
+    A predicted beam that was not measured (NaN) cannot be credited:
+
+    >>> power_loss_db([[np.nan, 1.0, 2.0]], [[0]]).tolist()
+    [nan]
     """
     p = np.asarray(powers, dtype=np.float64)
     pred = np.asarray(ranked_pred)
@@ -243,6 +313,11 @@ def power_loss_percentiles(
     -------
     dict
         ``{"p50": x, "p95": y, ..., "n": count used, "n_undefined": count skipped}``.
+
+    Examples
+    --------
+    >>> power_loss_percentiles([0.0, 1.0, 2.0, 3.0, float("nan")], percentiles=(50.0,))
+    {'p50': 1.5, 'n': 4, 'n_undefined': 1}
     """
     loss = np.asarray(loss_db, dtype=np.float64).ravel()
     ok = ~np.isnan(loss)
@@ -266,6 +341,15 @@ def power_loss_table(
     -------
     dict
         ``{"p50": [t1, t2, t3], "p95": [t1, t2, t3]}`` (one key per percentile).
+
+    Examples
+    --------
+    Both samples rank a beam with half the best power first and the best beam second:
+
+    >>> powers = [[1.0, 10.0, 5.0], [2.0, 1.0, 0.2]]
+    >>> table = power_loss_table(powers, [[2, 1, 0], [1, 0, 2]])
+    >>> {key: [round(x, 3) for x in row] for key, row in table.items()}
+    {'p50': [3.01, 0.0, 0.0], 'p95': [3.01, 0.0, 0.0]}
     """
     cols = [power_loss_percentiles(power_loss_db(powers, ranked_pred, k), percentiles) for k in ks]
     return {f"p{q:g}": [c[f"p{q:g}"] for c in cols] for q in percentiles}

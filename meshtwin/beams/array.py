@@ -30,7 +30,14 @@ ELEMENT_PATTERNS = ("tr38901", "iso")
 
 
 def angle_grid_deg() -> NDArray:
-    """The profile's azimuth grid alpha_j = -90 + j degrees, j = 0..179. Shape (180,), [deg]."""
+    """The profile's azimuth grid alpha_j = -90 + j degrees, j = 0..179. Shape (180,), [deg].
+
+    Examples
+    --------
+    >>> grid = angle_grid_deg()
+    >>> grid.shape, float(grid[0]), float(grid[90]), float(grid[-1])
+    ((180,), -90.0, 0.0, 89.0)
+    """
     return ANGLE_GRID_START_DEG + ANGLE_BIN_WIDTH_DEG * np.arange(NUM_ANGLE_BINS, dtype=np.float64)
 
 
@@ -56,6 +63,26 @@ def steering_vector(
     Returns
     -------
     ndarray, shape (..., num_antennas), complex128
+
+    Examples
+    --------
+    Every entry has modulus 1; with half-wavelength spacing a wave from 30 deg advances the
+    phase by pi sin(30 deg) = pi / 2 from one element to the next:
+
+    >>> import numpy as np
+    >>> a = steering_vector(30.0, num_antennas=4)
+    >>> a.shape, bool(np.allclose(np.abs(a), 1.0))
+    ((4,), True)
+    >>> np.round(np.angle(a[1:] / a[:-1]) / np.pi, 6).tolist()
+    [0.5, 0.5, 0.5]
+
+    Matched to itself, the 16-element response adds up coherently (gain N); one row per azimuth:
+
+    >>> a = steering_vector(20.0)
+    >>> round(float(abs(a.conj() @ a)), 6)
+    16.0
+    >>> steering_vector([-20.0, 0.0, 20.0]).shape
+    (3, 16)
     """
     if int(num_antennas) < 1:
         raise ValueError(f"num_antennas must be >= 1, got {num_antennas}")
@@ -82,6 +109,17 @@ def element_gain(azimuth_deg: ArrayLike, pattern: str = "tr38901") -> NDArray:
     Returns
     -------
     ndarray, shape (...)
+
+    Examples
+    --------
+    8 dBi at the boresight, 3 dB less at half the half-power beamwidth (32.5 deg), the 30 dB
+    floor behind the array:
+
+    >>> import numpy as np
+    >>> np.round(10 * np.log10(element_gain([0.0, 32.5, 90.0, 180.0])), 3).tolist()
+    [8.0, 5.0, -15.006, -22.0]
+    >>> element_gain([0.0, 45.0], pattern="iso").tolist()
+    [1.0, 1.0]
     """
     az = np.asarray(azimuth_deg, dtype=np.float64)
     if pattern == "iso":

@@ -68,6 +68,13 @@ class Codebook:
         Power gain of each beam on the grid alpha_j = -90 + j deg (linear, >= 0).
     weights : ndarray, shape (num_beams, num_antennas), complex, or None
         Combining weights w_k (received signal w_k^H h); ``None`` for measured patterns.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> flat = Codebook("flat", steering_deg=[0.0], patterns=np.ones((1, 180)))
+    >>> flat.num_beams, flat.patterns.shape, flat.weights is None
+    (1, (1, 180), True)
     """
 
     name: str
@@ -117,6 +124,17 @@ class Codebook:
         Returns
         -------
         ndarray, shape (..., num_beams)
+
+        Examples
+        --------
+        A plane wave along an L2 beam's steering direction is received best by that beam, with
+        the array gain N = 16:
+
+        >>> from meshtwin.beams import steering_vector
+        >>> l2 = l2_codebook()
+        >>> y = l2.beam_powers(steering_vector(l2.steering_deg[5]))
+        >>> y.shape, int(y.argmax()), round(float(y.max()), 3)
+        ((64,), 5, 16.0)
         """
         if self.weights is None:
             raise ValueError(
@@ -157,6 +175,16 @@ def array_patterns(
     Returns
     -------
     ndarray, shape (num_beams, 180)
+
+    Examples
+    --------
+    The broadside beam of the 16-element array peaks at 0 deg with gain N = 16:
+
+    >>> from meshtwin.beams import angle_grid_deg, steering_vector
+    >>> w = steering_vector([0.0]) / 4.0
+    >>> b = array_patterns(w, element_pattern="iso")
+    >>> b.shape, round(float(b.max()), 3), float(angle_grid_deg()[b.argmax()])
+    ((1, 180), 16.0, 0.0)
     """
     w = np.atleast_2d(np.asarray(weights, dtype=np.complex128))
     grid = angle_grid_deg()
@@ -188,6 +216,25 @@ def l2_codebook(
         Steering directions equally spaced in angle, or in sin(angle) (DFT-like).
     element_pattern : {"tr38901", "iso"}
         Element pattern multiplied into the patterns.
+
+    Examples
+    --------
+    64 beams over -50..+50 deg, beam 0 the most negative azimuth:
+
+    >>> import numpy as np
+    >>> l2 = l2_codebook()
+    >>> l2.num_beams, l2.patterns.shape, l2.weights.shape
+    (64, (64, 180), (64, 16))
+    >>> l2.steering_deg[[0, -1]].tolist()
+    [-50.0, 50.0]
+    >>> np.round(l2_codebook(5, span_deg=(-30.0, 30.0), spacing="sine").steering_deg, 3).tolist()
+    [-30.0, -14.478, 0.0, 14.478, 30.0]
+
+    Without the element pattern every beam peaks at the array gain N:
+
+    >>> iso = l2_codebook(3, span_deg=(-10.0, 10.0), element_pattern="iso")
+    >>> np.round(iso.patterns.max(axis=1), 3).tolist()
+    [16.0, 16.0, 16.0]
     """
     if int(num_beams) < 1:
         raise ValueError(f"num_beams must be >= 1, got {num_beams}")
@@ -227,6 +274,21 @@ def l1_codebook(
     spacing_wavelengths : float
         Element spacing [wavelengths].
     element_pattern : {"tr38901", "iso"}
+
+    Examples
+    --------
+    6 beams of 4 active elements, steered to the centres of six 16.7 deg sectors of -50..+50 deg;
+    with the element pattern the outer beams peak further inside:
+
+    >>> import numpy as np
+    >>> from meshtwin.beams import angle_grid_deg
+    >>> l1 = l1_codebook()
+    >>> l1.num_beams, l1.weights.shape, int(np.count_nonzero(l1.weights[0]))
+    (6, (6, 16), 4)
+    >>> np.round(l1.steering_deg, 3).tolist()
+    [-41.667, -25.0, -8.333, 8.333, 25.0, 41.667]
+    >>> angle_grid_deg()[l1.patterns.argmax(axis=1)].tolist()
+    [-33.0, -21.0, -7.0, 7.0, 21.0, 33.0]
     """
     if int(num_beams) < 1:
         raise ValueError(f"num_beams must be >= 1, got {num_beams}")
@@ -257,6 +319,19 @@ def pattern_at(codebook: Codebook, azimuth_deg: ArrayLike) -> NDArray:
     Returns
     -------
     ndarray, shape (num_samples, num_beams)
+
+    Examples
+    --------
+    On the grid the patterns themselves, halfway between two bins their mean:
+
+    >>> import numpy as np
+    >>> l2 = l2_codebook()
+    >>> pattern_at(l2, [0.0, 10.5]).shape
+    (2, 64)
+    >>> bool(np.allclose(pattern_at(l2, [-90.0, 0.0]), l2.patterns[:, [0, 90]].T))
+    True
+    >>> bool(np.allclose(pattern_at(l2, [0.5])[0], l2.patterns[:, 90:92].mean(axis=1)))
+    True
     """
     az = np.atleast_1d(np.asarray(azimuth_deg, dtype=np.float64))
     if az.ndim != 1:
@@ -277,6 +352,14 @@ def l1_refinement(l1: Codebook, l2: Codebook) -> NDArray:
     -------
     ndarray of bool, shape (l1.num_beams, l2.num_beams)
         ``[i, k]`` is True when L2 beam k is swept after L1 beam i was chosen.
+
+    Examples
+    --------
+    Every L2 beam is refined from exactly one L1 beam:
+
+    >>> refine = l1_refinement(l1_codebook(), l2_codebook())
+    >>> refine.shape, refine.sum(axis=1).tolist(), bool((refine.sum(axis=0) == 1).all())
+    ((6, 64), [11, 11, 10, 10, 11, 11], True)
     """
     owner = np.argmax(pattern_at(l1, l2.steering_deg), axis=1)
     return owner[None, :] == np.arange(l1.num_beams)[:, None]
@@ -315,6 +398,22 @@ def load_patterns(path: str | os.PathLike[str], name: str = "measured") -> Codeb
     Patterns are linear power gains. They are linearly interpolated onto alpha_j = -90 + j deg and
     are 0 outside the measured range. Without ``steering_deg`` a beam's steering direction is the
     azimuth of its measured peak.
+
+    Examples
+    --------
+    A CSV of two beams measured every 10 deg, resampled to the 1 deg grid:
+
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     path = Path(tmp) / "beams.csv"
+    ...     _ = path.write_text("azimuth_deg,beam_0,beam_1\\n-10,1,0\\n0,2,1\\n10,1,4\\n")
+    ...     measured = load_patterns(path)
+    >>> measured.name, measured.patterns.shape, measured.steering_deg.tolist()
+    ('measured', (2, 180), [0.0, 10.0])
+    >>> import numpy as np
+    >>> np.round(measured.patterns[:, [70, 85, 90, 95, 99]], 3).tolist()
+    [[0.0, 1.5, 2.0, 1.5, 1.1], [0.0, 0.5, 1.0, 2.5, 3.7]]
     """
     p = Path(path)
     if not p.is_file():
@@ -353,7 +452,23 @@ def load_patterns(path: str | os.PathLike[str], name: str = "measured") -> Codeb
 
 
 def save_patterns(codebook: Codebook, path: str | os.PathLike[str]) -> Path:
-    """Write a codebook's patterns as ``.npz`` (readable by :func:`load_patterns`), atomically."""
+    """Write a codebook's patterns as ``.npz`` (readable by :func:`load_patterns`), atomically.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> import numpy as np
+    >>> from pathlib import Path
+    >>> l1 = l1_codebook()
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     back = load_patterns(save_patterns(l1, Path(tmp) / "l1.npz"), name="L1")
+    >>> back.num_beams, bool(np.allclose(back.patterns, l1.patterns))
+    (6, True)
+    >>> bool(np.allclose(back.steering_deg, l1.steering_deg))
+    True
+    >>> bool(np.allclose(back.weights, l1.weights))
+    True
+    """
     p = Path(path)
     if p.suffix != ".npz":
         raise ValueError(f"save_patterns(path): expected a .npz file name, got {str(p)!r}")

@@ -48,6 +48,37 @@ def reconstruct_profile(
     -------
     ndarray, shape (num_samples, 180)
         Profiles r (linear); rows of NaN for samples without any finite power.
+
+    Examples
+    --------
+    With one-hot patterns each bin of the profile is the power of one beam; only the ``top_k``
+    strongest beams are combined, and a sample without measurements gives NaN:
+
+    >>> import numpy as np
+    >>> onehot = np.zeros((3, 180))
+    >>> onehot[0, 10] = onehot[1, 90] = onehot[2, 170] = 1.0
+    >>> r = reconstruct_profile([[2.0, 0.5, 1.0]], onehot, top_k=2)
+    >>> r.shape, r[0, [10, 90, 170]].tolist()
+    ((1, 180), [2.0, 0.0, 1.0])
+    >>> bool(np.isnan(reconstruct_profile([[np.nan, np.nan, np.nan]], onehot)).all())
+    True
+
+    Eq. 2 then Eq. 1 then Eq. 2 on a single path from 20 deg: the beam powers peak at the L2
+    beam steered closest to the path (beam 44, at 19.84 deg), the reconstructed profile peaks
+    at the path, and the beam powers predicted from it peak at the same beam:
+
+    >>> from meshtwin.beams import angle_grid_deg, l2_codebook
+    >>> l2 = l2_codebook()
+    >>> path = np.where(angle_grid_deg() == 20.0, 1.0, 0.0)
+    >>> y = profile_to_beam_powers(path[None], l2.patterns)
+    >>> best = int(np.argmax(y))
+    >>> best, int(np.argmin(np.abs(l2.steering_deg - 20.0))), round(float(l2.steering_deg[best]), 2)
+    (44, 44, 19.84)
+    >>> r = reconstruct_profile(y, l2.patterns)
+    >>> float(angle_grid_deg()[np.argmax(r)])
+    20.0
+    >>> int(np.argmax(profile_to_beam_powers(r, l2.patterns)))
+    44
     """
     y = np.asarray(powers, dtype=np.float64)
     b = _check_patterns(patterns)
@@ -85,6 +116,19 @@ def profile_to_beam_powers(profile: ArrayLike, patterns: ArrayLike) -> NDArray:
     -------
     ndarray, shape (num_samples, num_beams)
         y_hat_k = b_k^T r (shape (num_beams,) for a single profile).
+
+    Examples
+    --------
+    With one-hot patterns the beam powers sample the profile at each beam's bin:
+
+    >>> import numpy as np
+    >>> onehot = np.zeros((3, 180))
+    >>> onehot[0, 10] = onehot[1, 90] = onehot[2, 170] = 1.0
+    >>> profile = np.linspace(0.0, 1.79, 180)
+    >>> np.round(profile_to_beam_powers(profile, onehot), 3).tolist()
+    [0.1, 0.9, 1.7]
+    >>> profile_to_beam_powers(np.ones((5, 180)), onehot).shape
+    (5, 3)
     """
     r = np.asarray(profile, dtype=np.float64)
     b = _check_patterns(patterns)

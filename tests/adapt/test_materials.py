@@ -2,53 +2,45 @@
 
 import dataclasses
 
-import numpy as np
-
-from meshtwin import geometry as g
 from meshtwin.adapt.materials import CalibrationSample, fit_materials
 from meshtwin.beams import l1_codebook, l2_codebook
-from meshtwin.camera import BSPose, Camera, CameraIntrinsics
 from meshtwin.materials import MATERIALS
 from meshtwin.propagation.sionna_mesh import MeshConfig, MeshSimulator
-from meshtwin.reconstruct.meshing import ObjectMesh
-from meshtwin.twin import DigitalTwin, TwinObject
 
 
-def _twin(material, ue):
-    bs = BSPose([0.0, 0.0, 5.0], 0.0)
-    cam = Camera.on_bs(bs, CameraIntrinsics.from_fov(64, 36, 110.0))
-    v, f = g.box([20.0, 1.0, 10.0], [0.0, 25.0, 0.0])
-    wall = TwinObject(
-        2,
-        "building_2",
-        "building",
-        1.0,
-        material,
-        np.zeros((1, 3), np.float32),
-        None,
-        ObjectMesh(v, f, "box"),
-    )
-    gv, gf = g.quad([[-60, -20, 0], [60, -20, 0], [60, 60, 0], [-60, 60, 0]])
-    return DigitalTwin(
-        (wall,),
-        ObjectMesh(gv, gf, "plane"),
-        cam,
-        bs,
-        np.array([33.4, -111.9]),
-        np.asarray(ue, float),
-        True,
-        None,
-        {},
+def _wall_twin(make_twin, material, ue):
+    """BS 5 m up facing north; a 20 m wide, 10 m high wall of ``material`` 25 m north of it (no
+    point reflector); the ground at z = 0."""
+    wall = {
+        "object_id": 2,
+        "class_name": "building",
+        "material": material,
+        "size_m": (20.0, 1.0, 10.0),
+        "base_m": (0.0, 25.0, 0.0),
+    }
+    return make_twin(
+        objects=[wall],
+        ue_m=ue,
+        bs_m=(0.0, 0.0, 5.0),
+        heading_deg=0.0,
+        ground_z_m=0.0,
+        ground_xy_m=(-60.0, 60.0, -20.0, 60.0),
     )
 
 
-def test_wrong_permittivity_moves_toward_the_truth():
+def test_wrong_permittivity_moves_toward_the_truth(make_twin):
     l2, l1 = l2_codebook(), l1_codebook()
     ues = [[-6.0, 12.0, 1.6], [0.0, 12.0, 1.6], [6.0, 12.0, 1.6]]
     cfg = MeshConfig(max_depth=1, diffuse=False, diffraction=False)
-    measured = [MeshSimulator(_twin("concrete", u), l2, l1, cfg).simulate().l2_powers for u in ues]
+    measured = [
+        MeshSimulator(_wall_twin(make_twin, "concrete", u), l2, l1, cfg).simulate().l2_powers
+        for u in ues
+    ]
     # the twin believes the wall is wood (eps_r 1.99); the truth is concrete (5.24)
-    samples = [CalibrationSample(_twin("wood", u), m) for u, m in zip(ues, measured, strict=True)]
+    samples = [
+        CalibrationSample(_wall_twin(make_twin, "wood", u), m)
+        for u, m in zip(ues, measured, strict=True)
+    ]
     fit = fit_materials(
         samples, l2, iterations=8, learning_rate=0.25, diffuse=False, fit_gain=False
     )

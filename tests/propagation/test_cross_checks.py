@@ -1,59 +1,43 @@
 """Cross-checks between the point-reflector and the Sionna RT mesh modes, and against the truth."""
 
-import warnings
-
 import numpy as np
 import pytest
 
-from meshtwin import geometry as g
 from meshtwin.beams import element_gain, l1_codebook, l2_codebook
-from meshtwin.camera import BSPose, Camera, CameraIntrinsics
-from meshtwin.perception.oracle import oracle_perception
 from meshtwin.propagation.point_reflector import simulate_point
 from meshtwin.propagation.sionna_mesh import MeshConfig, MeshSimulator, UEInsideMeshError
-from meshtwin.reconstruct.build import build_twin
-from meshtwin.reconstruct.meshing import ObjectMesh
-from meshtwin.twin import DigitalTwin, PointReflector, TwinObject, TwinWarning
 
 L2, L1 = l2_codebook(), l1_codebook()
 
+#: A 4 x 4 m metal plate (0.05 m thick) 8 m east of the BS-UE line, facing it, its point
+#: reflector (gamma = 1) at the plate's centre.
+PLATE = {
+    "object_id": 7,
+    "class_name": "car",
+    "material": "metal",
+    "size_m": (0.05, 4.0, 4.0),
+    "base_m": (8.025, 10.0, 3.0),
+    "reflector_m": (8.0, 10.0, 5.0),
+    "reflectance": 1.0,
+}
 
-def _plate_twin(ue):
-    """BS 5 m up facing north; a 4 x 4 m metal plate 8 m east of the BS-UE line, facing it,
-    centred at the specular point between BS and UE; the ground moved far below (no ground
-    reflection), so the only paths are the line of sight and the plate's reflection."""
-    bs = BSPose([0.0, 0.0, 5.0], heading_deg=0.0)
-    cam = Camera.on_bs(bs, CameraIntrinsics.from_fov(64, 36, 110.0))
-    centre = np.array([8.0, 10.0, 5.0])
-    v, f = g.box([0.05, 4.0, 4.0], [8.025, 10.0, 3.0])
-    plate = TwinObject(
-        7,
-        "car_7",
-        "car",
-        1.0,
-        "metal",
-        np.zeros((1, 3), np.float32),
-        PointReflector(centre, float(bs.azimuth_deg(centre[None])[0]), 1.0),
-        ObjectMesh(v, f, "box"),
-    )
-    gv, gf = g.quad(
-        [[-500, -500, -1000], [500, -500, -1000], [500, 500, -1000], [-500, 500, -1000]]
-    )
-    return DigitalTwin(
-        (plate,),
-        ObjectMesh(gv, gf, "plane"),
-        cam,
-        bs,
-        np.array([33.4, -111.9]),
-        np.asarray(ue, float),
-        True,
-        None,
-        {},
+
+def _plate_twin(make_twin, ue):
+    """BS 5 m up facing north; the plate centred at the specular point between BS and UE; the
+    ground moved far below (no ground reflection), so the only paths are the line of sight and
+    the plate's reflection."""
+    return make_twin(
+        objects=[PLATE],
+        ue_m=ue,
+        bs_m=(0.0, 0.0, 5.0),
+        heading_deg=0.0,
+        ground_z_m=-1000.0,
+        ground_xy_m=(-500.0, 500.0, -500.0, 500.0),
     )
 
 
-def test_one_flat_reflector_both_modes_agree():
-    twin = _plate_twin([0.0, 20.0, 5.0])
+def test_one_flat_reflector_both_modes_agree(make_twin):
+    twin = _plate_twin(make_twin, [0.0, 20.0, 5.0])
     point = simulate_point(twin, L2.patterns, L1.patterns)
     mesh = MeshSimulator(twin, L2, L1, MeshConfig(max_depth=1, diffuse=False, diffraction=False))
     res = mesh.simulate()
@@ -75,26 +59,16 @@ def test_one_flat_reflector_both_modes_agree():
     assert ratio_point == pytest.approx(20 * np.log10(20.0 / (2 * np.hypot(8.0, 10.0))))
 
 
-def test_ue_inside_a_mesh_is_refused():
-    twin = _plate_twin([8.02, 10.0, 3.0])  # inside the plate
+def test_ue_inside_a_mesh_is_refused(make_twin):
+    twin = _plate_twin(make_twin, [8.02, 10.0, 3.0])  # inside the plate
     with pytest.raises(UEInsideMeshError, match="inside the mesh of 'car_7'"):
         MeshSimulator(twin, L2, L1, MeshConfig(max_depth=1)).simulate()
 
 
-def test_mesh_mode_reproduces_the_true_best_beam(tiny_ds):
+def test_mesh_mode_reproduces_the_true_best_beam(tiny_ds, make_twin):
     agree = []
     for row in range(len(tiny_ds)):
-        per = oracle_perception(tiny_ds.sidecar_paths[row], (135, 240))
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", TwinWarning)
-            twin = build_twin(
-                per,
-                tiny_ds.site.camera,
-                tiny_ds.site.bs,
-                tiny_ds.site.bs_latlon_deg,
-                tiny_ds.ue_latlon_deg[row, 0],
-                1.6,
-            )
+        twin = make_twin(sample=row, ue_antenna_height_m=1.6)
         res = MeshSimulator(
             twin, tiny_ds.site.l2, tiny_ds.site.l1, MeshConfig(max_depth=2, samples_per_src=20000)
         ).simulate()

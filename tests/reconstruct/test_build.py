@@ -10,31 +10,16 @@ from meshtwin.camera import BSPose, Camera, CameraIntrinsics
 from meshtwin.constants import REFLECTANCE_BY_CLASS
 from meshtwin.geo import enu_to_latlon
 from meshtwin.perception.base import Instance, PerceptionResult
-from meshtwin.perception.oracle import oracle_perception
 from meshtwin.reconstruct.build import build_twin, identify_ue, point_reflector
 from meshtwin.reconstruct.meshing import MeshConfig
 from meshtwin.twin import TwinWarning
 
 
-def _twin(ds, row, config=None, perception=None):
-    per = perception or oracle_perception(ds.sidecar_paths[row], (135, 240))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", TwinWarning)
-        return build_twin(
-            per,
-            ds.site.camera,
-            ds.site.bs,
-            ds.site.bs_latlon_deg,
-            ds.ue_latlon_deg[row, 0],
-            ds.site.ue_antenna_height_m,
-            config,
-        )
-
-
-def _build_with_warnings(*args):
+def _build_with_warnings(make_twin, **overrides):
+    """make_twin(**overrides) with its TwinWarnings recorded: (twin, the messages joined)."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", TwinWarning)
-        twin = build_twin(*args)
+        twin = make_twin(quiet=False, **overrides)
     assert all(issubclass(w.category, TwinWarning) for w in caught)
     return twin, " | ".join(str(w.message) for w in caught)
 
@@ -44,9 +29,9 @@ def _truth(ds, row):
     return {o["instance_id"]: o for o in meta["objects"]}, meta
 
 
-def test_object_centroids_lie_on_the_true_objects(tiny_ds):
+def test_object_centroids_lie_on_the_true_objects(tiny_ds, make_twin):
     for row in range(len(tiny_ds)):
-        twin = _twin(tiny_ds, row)
+        twin = make_twin(sample=row)
         truth, _ = _truth(tiny_ds, row)
         assert twin.objects
         for o in twin.objects:
@@ -62,8 +47,8 @@ def test_object_centroids_lie_on_the_true_objects(tiny_ds):
                 assert inside.mean() > 0.98, o.name
 
 
-def test_building_facade_normals_match_the_box(tiny_ds):
-    twin = _twin(tiny_ds, 0)
+def test_building_facade_normals_match_the_box(make_twin):
+    twin = make_twin(sample=0)
     bs = twin.bs
     toward_bs = -bs.rotation[:, 0]  # facades face the BS: normal along -boresight (ENU)
     checked = 0
@@ -86,9 +71,9 @@ def test_building_facade_normals_match_the_box(tiny_ds):
     assert checked >= 1
 
 
-def test_ue_is_flagged_and_not_a_reflector(tiny_ds):
+def test_ue_is_flagged_and_not_a_reflector(tiny_ds, make_twin):
     for row in range(len(tiny_ds)):
-        twin = _twin(tiny_ds, row)
+        twin = make_twin(sample=row)
         truth, _ = _truth(tiny_ds, row)
         true_ue = next(k for k, o in truth.items() if o["is_ue"])
         assert truth[true_ue]["pixels"] > 50  # the tiny scenario keeps the UE in view
@@ -132,7 +117,7 @@ def test_point_reflectors_follow_the_paper():
     assert point_reflector(pts[per.instance_id == 1], "car", bs).azimuth_deg > 0
 
 
-def test_ue_identification_and_gps_outside_the_view():
+def test_ue_identification_and_gps_outside_the_view(make_twin):
     per, cam, bs = _hand_made()
     pts = {1: cam.depth_to_world(per.depth_m)[per.instance_id == 1]}
     car_xy = pts[1][:, :2].mean(axis=0)
@@ -151,28 +136,36 @@ def test_ue_identification_and_gps_outside_the_view():
     assert identify_ue(pts_far, fix - 1.0 * ahead, eye)[0] is None
     ref = (33.4, -111.9)
     behind = enu_to_latlon(np.array([0.0, -15.0]), *ref)  # south of a north-facing camera
-    twin, msg = _build_with_warnings(per, cam, bs, ref, [behind[0], behind[1]], 1.6)
+    twin, msg = _build_with_warnings(
+        make_twin,
+        perception=per,
+        camera=cam,
+        bs=bs,
+        reference_latlon_deg=ref,
+        ue_latlon_deg=[behind[0], behind[1]],
+        ue_antenna_height_m=1.6,
+    )
     assert "outside the camera's view" in msg
     assert not twin.ue_seen and twin.ue_object_id is None
     assert len(twin.objects) == 2 and all(not o.is_ue for o in twin.objects)
 
 
-def test_no_instances_gives_a_ground_only_twin():
+def test_no_instances_gives_a_ground_only_twin(make_twin):
     per, cam, bs = _hand_made()
     empty = PerceptionResult(per.depth_m, np.zeros_like(per.instance_id), ())
-    twin, msg = _build_with_warnings(empty, cam, bs, (33.4, -111.9), (33.4001, -111.9), 1.6)
+    twin, msg = _build_with_warnings(make_twin, perception=empty, camera=cam, bs=bs)
     assert "only the ground" in msg
     assert twin.objects == () and len(twin.radio_objects()) == 1
     assert twin.radio_objects()[0].name == "ground"
 
 
-def test_masks_too_small_to_mesh_are_skipped_and_counted():
+def test_masks_too_small_to_mesh_are_skipped_and_counted(make_twin):
     per, cam, bs = _hand_made()
     inst = per.instance_id.copy()
     inst[inst == 1] = 0
     inst[8, 5] = 1  # a single pixel left of the car
     tiny = PerceptionResult(per.depth_m, inst, per.instances)
-    twin, msg = _build_with_warnings(tiny, cam, bs, (33.4, -111.9), (33.4001, -111.9), 1.6)
+    twin, msg = _build_with_warnings(make_twin, perception=tiny, camera=cam, bs=bs)
     assert "1 object(s) too small to mesh: car_1" in msg
     assert twin.summary()["skipped_meshes"] == 1
     assert next(o for o in twin.objects if o.object_id == 1).mesh is None
@@ -187,10 +180,10 @@ def test_wrongly_sized_perception_is_rejected():
 
 
 @pytest.mark.parametrize("config", [MeshConfig(solid=True), MeshConfig(method="box")])
-def test_solids_and_boxes_are_closed(tiny_ds, config):
+def test_solids_and_boxes_are_closed(make_twin, config):
     import trimesh
 
-    twin = _twin(tiny_ds, 1, config)
+    twin = make_twin(sample=1, mesh_config=config)
     methods = {o.mesh.method for o in twin.objects if o.mesh is not None}
     assert methods <= {"grid+solid", "cylinder", "box", "grid"}
     closed = 0

@@ -1,31 +1,17 @@
 """Twin exports round-trip: JSON via DigitalTwin.load, GLB via trimesh, XML via Sionna."""
 
 import json
-import warnings
 
 import numpy as np
 import pytest
 import trimesh
 
-from meshtwin.perception.oracle import oracle_perception
-from meshtwin.reconstruct.build import build_twin
-from meshtwin.twin import DigitalTwin, TwinWarning
+from meshtwin.twin import DigitalTwin
 
 
 @pytest.fixture(scope="module")
-def twin(tiny_ds):
-    per = oracle_perception(tiny_ds.sidecar_paths[1], (135, 240))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", TwinWarning)
-        return build_twin(
-            per,
-            tiny_ds.site.camera,
-            tiny_ds.site.bs,
-            tiny_ds.site.bs_latlon_deg,
-            tiny_ds.ue_latlon_deg[1, 0],
-            1.6,
-            source={"index": 2},
-        )
+def twin(make_twin):
+    return make_twin(sample=1, ue_antenna_height_m=1.6, source={"index": 2})
 
 
 @pytest.fixture(scope="module")
