@@ -63,6 +63,10 @@ CODEBOOK_SPAN_DEG: tuple[float, float] = (-50.0, 50.0)
 #: adjacent L1 beams, 16.7 deg apart, cross 1.2 dB below their peaks, so the 6 beams cover the span.
 L1_SUBARRAY_ELEMENTS: int = 4
 
+#: L2 codebook models a site or scenario can name: ``"deepsense"`` (shaped like the testbed's
+#: measured codebook, the default) and ``"3gpp"`` (uniform-weight beams, 3GPP element pattern).
+L2_CODEBOOK_MODELS: tuple[str, ...] = ("deepsense", "3gpp")
+
 # --- DeepSense-like L2 codebook (meshtwin.beams.hardware) -------------------------------------
 # Read from public anechoic-chamber measurements of the DeepSense 6G testbed's built-in 64-beam
 # codebook (16-element 60 GHz phased array, Testbed 1; the scenarios 31-34 testbed uses the same

@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 
 __all__ = [
     "PAPER_NUMBERS",
+    "SCENARIO_SETS",
     "BenchmarkConfig",
     "BenchmarkData",
     "SampleKey",
@@ -142,9 +143,19 @@ class BenchmarkConfig:
     methods: tuple[str, ...] | None = None
 
 
-def scenario_files() -> tuple[str, ...]:
-    """The four shipped scenario files (``scenes/synth31..34.json`` next to the package)."""
-    root = Path(__file__).resolve().parents[2] / "scenes"
+#: Shipped scenario sets: folder under ``scenes/`` (``""`` is ``scenes/`` itself).
+SCENARIO_SETS = {"default": "", "harsh": "harsh"}
+
+
+def scenario_files(scenario_set: str = "default") -> tuple[str, ...]:
+    """The four shipped scenario files of a set (``scenes/synth31..34.json`` next to the
+    package; ``"harsh"``: ``scenes/harsh/``, the first release's harder scenarios with the 3GPP
+    codebook)."""
+    if scenario_set not in SCENARIO_SETS:
+        raise ValueError(
+            f"scenario set: expected one of {list(SCENARIO_SETS)}, got {scenario_set!r}"
+        )
+    root = Path(__file__).resolve().parents[2] / "scenes" / SCENARIO_SETS[scenario_set]
     files = tuple(str(p) for p in sorted(root.glob("synth*.json")))
     if not files:
         raise FileNotFoundError(f"no scenario files in {root}")

@@ -19,11 +19,11 @@ from meshtwin.beams.array import ELEMENT_PATTERNS
 from meshtwin.constants import (
     CAMERA_HFOV_DEG,
     CARRIER_FREQUENCY_HZ,
-    CODEBOOK_SPAN_DEG,
     ELEMENT_SPACING_WAVELENGTHS,
     IMAGE_HEIGHT_PX,
     IMAGE_WIDTH_PX,
     L1_SUBARRAY_ELEMENTS,
+    L2_CODEBOOK_MODELS,
     NUM_ANTENNAS,
     NUM_L1_BEAMS,
     NUM_L2_BEAMS,
@@ -165,12 +165,20 @@ _KEYS: tuple[_Key, ...] = (
         NUM_L2_BEAMS,
     ),
     _Key(
+        "codebook.l2.model",
+        "l2_model",
+        "str",
+        lambda v: v in L2_CODEBOOK_MODELS,
+        f"one of {list(L2_CODEBOOK_MODELS)}",
+        "deepsense",
+    ),
+    _Key(
         "codebook.l2.span_deg",
         "l2_span_deg",
         "numbers2",
         lambda v: all(_finite(x) for x in v) and -90.0 < v[0] < v[1] < 90.0,
         "[min, max] with -90 < min < max < 90 deg",
-        tuple(float(s) for s in CODEBOOK_SPAN_DEG),
+        None,  # the model's own span (Site.__post_init__)
     ),
     _Key(
         "codebook.l2.spacing",

@@ -4,10 +4,10 @@ Real DeepSense 6G scenarios hold the BS's GPS fix but no heading, no height, no 
 calibration and no beam patterns; a *site file* supplies them. Synthetic scenarios write one
 beside their data (``<scenario>/site.json``).
 
-Schema (JSON, ``"format": "meshtwin-site/1"``)::
+Schema (JSON, ``"format": "meshtwin-site/2"``)::
 
     {
-      "format": "meshtwin-site/1",           # optional; if present it must be exactly this
+      "format": "meshtwin-site/2",           # optional; "meshtwin-site/1" is read too
       "name": "scenario31",                  # required
       "bs": {
         "latitude_deg": 33.42031,            # required, WGS-84, in [-90, 90]
@@ -28,7 +28,9 @@ Schema (JSON, ``"format": "meshtwin-site/1"``)::
         "carrier_frequency_hz": 60e9
       },
       "codebook": {
-        "l2": {"num_beams": 64, "span_deg": [-50.0, 50.0], "spacing": "angle"},  # or "sine"
+        "l2": {"model": "deepsense",         # or "3gpp" (see below)
+               "num_beams": 64, "span_deg": [-49.0, 35.0],  # default: the model's span
+               "spacing": "angle"},          # or "sine" (3gpp model only)
         "l1": {"num_beams": 6, "subarray_elements": 4},
         "patterns_file": "patterns.npz"      # optional, relative to the site file
       },
@@ -39,7 +41,14 @@ Every key but ``name`` and the four ``bs`` keys is optional and defaults to
 :mod:`meshtwin.constants` (the values shown). Unknown keys are rejected, named by their dotted
 path (``camera.fov``). The L1 codebook spans the same ``span_deg`` as the L2 codebook. With
 ``patterns_file`` (read by :func:`meshtwin.beams.load_patterns`) the L2 codebook holds the measured
-patterns instead of synthetic ones, and the file must hold ``codebook.l2.num_beams`` patterns.
+patterns instead of synthetic ones, and the file must hold ``codebook.l2.num_beams`` patterns;
+weights are fitted to them (:func:`meshtwin.beams.hardware.fit_weights`) so that the synthetic
+generator and the mesh twin form coherent beam powers with the same patterns.
+
+The L2 ``model`` is ``"deepsense"`` (default: beams shaped like the DeepSense testbed's measured
+codebook, steering over -49..+35 deg, ``docs/codebook.md``) or ``"3gpp"`` (uniform-weight beams
+over -50..+50 deg with the 3GPP element pattern, the codebook of releases before format 2). A
+``meshtwin-site/1`` file without ``codebook.l2.model`` means ``"3gpp"``: that was its codebook.
 
 Frames: the world ENU frame's origin is the ground point below the BS, so the BS sits at
 (0, 0, height_m); the camera shares the BS heading, adds its tilt and roll and sits at the BS
@@ -49,19 +58,24 @@ position plus ``offset_m`` expressed in the BS frame (:meth:`meshtwin.camera.Cam
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import os
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from meshtwin._io import atomic_write
 from meshtwin.beams.codebook import Codebook, l1_codebook, l2_codebook, load_patterns
+from meshtwin.beams.hardware import deepsense_l2_codebook, fit_weights
 from meshtwin.camera import BSPose, Camera, CameraIntrinsics
 from meshtwin.constants import (
     CAMERA_HFOV_DEG,
     CARRIER_FREQUENCY_HZ,
     CODEBOOK_SPAN_DEG,
+    DEEPSENSE_STEERING_SPAN_DEG,
     ELEMENT_SPACING_WAVELENGTHS,
     IMAGE_HEIGHT_PX,
     IMAGE_WIDTH_PX,
@@ -84,7 +98,10 @@ from meshtwin.data._site_schema import (
 __all__ = ["SITE_FORMAT", "Site", "load_site", "save_site", "site_from_dict"]
 
 #: Value of the site file's ``format`` key.
-SITE_FORMAT = "meshtwin-site/1"
+SITE_FORMAT = "meshtwin-site/2"
+
+#: Earlier formats still read: format 1 had only the 3GPP codebook.
+_OLD_FORMATS = {"meshtwin-site/1": {"codebook.l2.model": "3gpp"}}
 
 
 # --- Site ---------------------------------------------------------------------------------------
@@ -127,8 +144,11 @@ class Site:
         Carrier frequency [Hz].
     l2_num_beams : int
         Number of L2 beams.
-    l2_span_deg : tuple of 2 float
-        Steering directions of the first and last L2 beam [deg]; also the L1 sectors' span.
+    l2_model : {"deepsense", "3gpp"}
+        L2 codebook model (ignored with ``patterns_path``).
+    l2_span_deg : tuple of 2 float or None
+        Steering directions of the first and last (regular) L2 beam [deg]; also the L1 sectors'
+        span. None: the model's span (-49..35 deg for deepsense, -50..50 deg for 3gpp).
     l2_spacing : {"angle", "sine"}
         L2 steering directions equally spaced in angle or in sine.
     l1_num_beams, l1_subarray_elements : int
@@ -162,7 +182,8 @@ class Site:
     element_pattern: str = "tr38901"
     carrier_frequency_hz: float = CARRIER_FREQUENCY_HZ
     l2_num_beams: int = NUM_L2_BEAMS
-    l2_span_deg: tuple[float, float] = CODEBOOK_SPAN_DEG
+    l2_model: str = "deepsense"
+    l2_span_deg: tuple[float, float] | None = None
     l2_spacing: str = "angle"
     l1_num_beams: int = NUM_L1_BEAMS
     l1_subarray_elements: int = L1_SUBARRAY_ELEMENTS
@@ -174,6 +195,11 @@ class Site:
     l1: Codebook = dataclasses.field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        if self.l2_span_deg is None:
+            span = (
+                DEEPSENSE_STEERING_SPAN_DEG if self.l2_model == "deepsense" else CODEBOOK_SPAN_DEG
+            )
+            object.__setattr__(self, "l2_span_deg", span)
         for key in _KEYS:
             value = getattr(self, key.field)
             try:
@@ -216,22 +242,30 @@ class Site:
         )
 
     def _build_l2(self) -> Codebook:
-        if self.patterns_path is None:
-            return l2_codebook(
+        if self.patterns_path is not None:
+            return _measured_l2(
+                self.patterns_path,
                 self.l2_num_beams,
-                self.l2_span_deg,
                 self.num_antennas,
                 self.spacing_wavelengths,
-                self.l2_spacing,
                 self.element_pattern,
             )
-        codebook = load_patterns(self.patterns_path, name="L2")
-        if codebook.num_beams != self.l2_num_beams:
-            raise ValueError(
-                f"{self.patterns_path}: expected {self.l2_num_beams} beam patterns "
-                f"(codebook.l2.num_beams), got {codebook.num_beams}"
+        if self.l2_model == "deepsense":
+            return deepsense_l2_codebook(
+                self.l2_num_beams,
+                self.l2_span_deg,
+                num_antennas=self.num_antennas,
+                spacing_wavelengths=self.spacing_wavelengths,
+                element_pattern=self.element_pattern,
             )
-        return codebook
+        return l2_codebook(
+            self.l2_num_beams,
+            self.l2_span_deg,
+            self.num_antennas,
+            self.spacing_wavelengths,
+            self.l2_spacing,
+            self.element_pattern,
+        )
 
     @property
     def bs_latlon_deg(self) -> tuple[float, float]:
@@ -265,6 +299,35 @@ class Site:
         return out
 
 
+def _measured_l2(
+    path: Path, num_beams: int, num_antennas: int, spacing: float, element_pattern: str
+) -> Codebook:
+    """The L2 codebook of a patterns file, with weights fitted to its patterns (cached by the
+    file's content, since the fit takes seconds)."""
+    codebook = load_patterns(path, name="L2")
+    if codebook.num_beams != num_beams:
+        raise ValueError(
+            f"{path}: expected {num_beams} beam patterns (codebook.l2.num_beams), "
+            f"got {codebook.num_beams}"
+        )
+    key = (
+        hashlib.sha256(np.ascontiguousarray(codebook.patterns).tobytes()).hexdigest(),
+        num_antennas,
+        spacing,
+        element_pattern,
+    )
+    if key not in _FITTED_WEIGHTS:
+        _FITTED_WEIGHTS[key] = fit_weights(
+            codebook.patterns, num_antennas, spacing, element_pattern
+        )
+    weights, _ = _FITTED_WEIGHTS[key]
+    return Codebook("L2", codebook.steering_deg, codebook.patterns, weights)
+
+
+#: Weights fitted to measured patterns in this process: {(sha256, N, d, element): (w, error)}.
+_FITTED_WEIGHTS: dict = {}
+
+
 # --- Parsing ------------------------------------------------------------------------------------
 
 
@@ -293,11 +356,17 @@ def site_from_dict(
     """
     _check_structure(d, source)
     fmt = d.get("format", SITE_FORMAT)
-    if fmt != SITE_FORMAT:
-        raise ValueError(f"{source}: key 'format': expected {SITE_FORMAT!r}, got {fmt!r}")
+    if fmt != SITE_FORMAT and fmt not in _OLD_FORMATS:
+        raise ValueError(
+            f"{source}: key 'format': expected {SITE_FORMAT!r} (or one of "
+            f"{sorted(_OLD_FORMATS)}), got {fmt!r}"
+        )
+    implied = _OLD_FORMATS.get(fmt, {})
     fields: dict[str, Any] = {}
     for key in _KEYS:
         raw = _get(d, key.path)
+        if raw is _MISSING and key.path in implied:
+            raw = implied[key.path]
         if raw is _MISSING:
             if key.default is _MISSING:
                 raise ValueError(f"{source}: missing required key '{key.path}'")

@@ -113,6 +113,7 @@ def site_for(scenario: Scenario) -> Site:
         camera_roll_deg=bs.camera_roll_deg,
         camera_offset_bs_m=bs.camera_offset_m,
         ue_antenna_height_m=scenario.ue.antenna_height_m,
+        l2_model=scenario.radio.codebook,
     )
 
 
@@ -448,6 +449,7 @@ def generate_scenario(
     workers: int | None = None,
     progress: Callable[[int], None] | None = None,
     chunk: int = 4,
+    stride: int = 1,
 ) -> dict:
     """Generate (or resume) a scenario folder in the DeepSense layout.
 
@@ -462,6 +464,11 @@ def generate_scenario(
         Called with the number of samples finished since the last call.
     chunk : int
         Samples per task (consecutive samples share a pass, so a worker keeps its scene warm).
+    stride : int
+        Generate only every ``stride``-th sample (indices 0, stride, 2 stride, ... below
+        ``num_samples``): a thinned dataset that still covers every pass, e.g. for statistics
+        of a scenario without generating all of it. Each sample is the same as in the full
+        dataset (a sample is a pure function of the scenario and its index).
 
     Returns
     -------
@@ -473,8 +480,11 @@ def generate_scenario(
     writer = DeepSenseWriter(
         root, scenario.name, site_for(scenario), jpeg_quality=min(scenario.image.jpeg_quality, 95)
     )
-    todo = [i for i in range(scenario.num_samples) if not writer.is_done(i + 1)]
-    skipped = scenario.num_samples - len(todo)
+    if isinstance(stride, bool) or not isinstance(stride, int) or stride < 1:
+        raise ValueError(f"stride: expected a positive integer, got {stride!r}")
+    wanted = range(0, scenario.num_samples, stride)
+    todo = [i for i in wanted if not writer.is_done(i + 1)]
+    skipped = len(wanted) - len(todo)
     if progress and skipped:
         progress(skipped)
     n_workers = workers or min(2, os.cpu_count() or 1)

@@ -19,7 +19,12 @@ from pathlib import Path
 from typing import Any, Literal
 
 from meshtwin.classes import CLASSES, VEHICLE_CLASSES
-from meshtwin.constants import CAMERA_HFOV_DEG, IMAGE_HEIGHT_PX, IMAGE_WIDTH_PX
+from meshtwin.constants import (
+    CAMERA_HFOV_DEG,
+    IMAGE_HEIGHT_PX,
+    IMAGE_WIDTH_PX,
+    L2_CODEBOOK_MODELS,
+)
 from meshtwin.materials import MATERIALS
 
 __all__ = [
@@ -211,12 +216,18 @@ class TrafficSpec:
 
 @dataclasses.dataclass(frozen=True)
 class UESpec:
-    """The UE: a car driving a lane across the view, about ``sample_rate_hz`` samples per second."""
+    """The UE: a car driving a lane across the view, about ``sample_rate_hz`` samples per second.
+
+    Each pass covers the UE azimuths (BS frame, counter-clockwise, + is left in the image)
+    ``azimuth_range_deg`` = [right end, left end] [deg], or -``max_azimuth_deg`` ..
+    +``max_azimuth_deg`` when no range is given.
+    """
 
     lanes: tuple[int, ...] = (0, 1, 2, 3)
     speed_mps: Range = (5.0, 12.0)
     sample_rate_hz: float = 10.0
     max_azimuth_deg: float = 60.0
+    azimuth_range_deg: Range | None = None
     antenna_height_m: float = 1.6
     gps_noise_m: float = 0.1
 
@@ -227,8 +238,22 @@ class UESpec:
             raise ScenarioError(f"{path}.speed_mps: expected 0 < min <= max")
         _in(self.sample_rate_hz, 0.1, 100.0, f"{path}.sample_rate_hz")
         _in(self.max_azimuth_deg, 5.0, 85.0, f"{path}.max_azimuth_deg")
+        if self.azimuth_range_deg is not None:
+            lo, hi = self.azimuth_range_deg
+            if not -85.0 <= lo < hi <= 85.0:
+                raise ScenarioError(
+                    f"{path}.azimuth_range_deg: expected [min, max] with -85 <= min < max <= 85 "
+                    f"deg, got {list(self.azimuth_range_deg)}"
+                )
         _in(self.antenna_height_m, 0.5, 5.0, f"{path}.antenna_height_m")
         _in(self.gps_noise_m, 0.0, 20.0, f"{path}.gps_noise_m")
+
+    @property
+    def azimuth_span_deg(self) -> tuple[float, float]:
+        """(right end, left end) of a pass [deg]."""
+        if self.azimuth_range_deg is not None:
+            return (float(self.azimuth_range_deg[0]), float(self.azimuth_range_deg[1]))
+        return (-float(self.max_azimuth_deg), float(self.max_azimuth_deg))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -237,9 +262,12 @@ class RadioSpec:
 
     Beam power y_k = mean over ``snapshots`` of |w_k^H (sqrt(P_tx) g h + n)|^2 [mW], with
     g = exp(j phi) the per-element hardware phase errors (``phase_error_deg`` standard deviation,
-    fixed per scenario) and n complex white noise of power kTB F per element.
+    fixed per scenario) and n complex white noise of power kTB F per element. ``codebook`` is the
+    BS's L2 codebook model (``"deepsense"``: shaped like the testbed's measured codebook;
+    ``"3gpp"``: uniform-weight beams with the 3GPP element pattern; see ``docs/codebook.md``).
     """
 
+    codebook: str = "deepsense"
     max_depth: int = 3
     samples_per_src: int = 300_000
     diffuse: bool = True
@@ -252,6 +280,11 @@ class RadioSpec:
     phase_error_deg: float = 5.0
 
     def check(self, path: str) -> None:
+        if self.codebook not in L2_CODEBOOK_MODELS:
+            raise ScenarioError(
+                f"{path}.codebook: expected one of {list(L2_CODEBOOK_MODELS)}, "
+                f"got {self.codebook!r}"
+            )
         _in(self.max_depth, 0, 6, f"{path}.max_depth")
         _in(self.samples_per_src, 1000, 10_000_000, f"{path}.samples_per_src")
         _in(self.bandwidth_hz, 1e3, 1e10, f"{path}.bandwidth_hz")
@@ -354,6 +387,11 @@ def _convert(value: Any, tp: Any, key: str) -> Any:
         }
     if dataclasses.is_dataclass(tp):
         return _from_dict(tp, value, key)
+    if origin in (typing.Union, types.UnionType) and type(None) in args:
+        if value is None:
+            return None
+        (inner,) = (a for a in args if a is not type(None))
+        return _convert(value, inner, key)
     if origin in (typing.Union, types.UnionType):
         if not isinstance(value, dict) or "kind" not in value:
             kinds = [typing.get_args(typing.get_type_hints(a)["kind"])[0] for a in args]

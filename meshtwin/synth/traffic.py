@@ -1,7 +1,7 @@
 """Dynamic objects: the UE's car, other vehicles and pedestrians, as a pure function of the sample.
 
 The scenario's samples are split into *passes*: in each pass the UE drives one lane across the
-camera's view (from ``+max_azimuth_deg`` to ``-max_azimuth_deg`` or back) at constant speed,
+camera's view (over the UE's azimuth range, one way or back) at constant speed,
 sampled at ``sample_rate_hz``, while other vehicles drive the other lanes and pedestrians walk
 the sidewalks. Every random choice of a pass comes from a generator seeded with
 (scenario seed, pass number), so the state of sample ``i`` depends on (scenario, i) only.
@@ -128,11 +128,12 @@ def _plan_one(scenario: Scenario, world: StaticWorld, pool, seq: int, start: int
     x_lane = float(world.lanes_m[lane])
     direction = int(world.lane_directions[lane])
     speed = float(rng.uniform(*ue.speed_mps))
-    y_max = x_lane * np.tan(np.radians(ue.max_azimuth_deg))
+    az_lo, az_hi = ue.azimuth_span_deg
+    y_lo, y_hi = (x_lane * np.tan(np.radians(a)) for a in (az_lo, az_hi))
     step = speed / ue.sample_rate_hz
-    count = int(np.floor(2 * y_max / step)) + 1
+    count = int(np.floor((y_hi - y_lo) / step)) + 1
     count = min(count, scenario.num_samples - start)
-    movers = [Mover("ue", x_lane, -direction * y_max, direction * speed)]
+    movers = [Mover("ue", x_lane, y_lo if direction > 0 else y_hi, direction * speed)]
 
     t_lo, t_hi = scenario.traffic.vehicles_per_pass
     n_vehicles = int(rng.integers(t_lo, t_hi + 1))

@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 
 from meshtwin.beams import angle_grid_deg, l1_codebook, l2_codebook
+from meshtwin.beams.codebook import array_patterns
+from meshtwin.beams.hardware import deepsense_l2_codebook
 from meshtwin.constants import CARRIER_FREQUENCY_HZ
 from meshtwin.data import SITE_FORMAT, Site, load_site, save_site, site_from_dict
 
@@ -38,6 +40,7 @@ def _site(**kw):
         element_pattern="iso",
         carrier_frequency_hz=28e9,
         l2_num_beams=32,
+        l2_model="3gpp",
         l2_span_deg=(-40.5, 45.0),
         l2_spacing="sine",
         l1_num_beams=4,
@@ -83,10 +86,32 @@ def test_defaults_follow_the_constants(tmp_path):
     assert site.carrier_frequency_hz == CARRIER_FREQUENCY_HZ
     assert site.ue_antenna_height_m == 1.6
     assert site.patterns_path is None
-    np.testing.assert_array_equal(site.l2.patterns, l2_codebook().patterns)
-    np.testing.assert_array_equal(site.l1.patterns, l1_codebook().patterns)
+    assert site.l2_model == "deepsense" and site.l2_span_deg == (-49.0, 35.0)
+    np.testing.assert_array_equal(site.l2.patterns, deepsense_l2_codebook().patterns)
+    np.testing.assert_array_equal(site.l1.patterns, l1_codebook(span_deg=(-49.0, 35.0)).patterns)
     assert site.l2.num_beams == 64 and site.l1.num_beams == 6
     assert site.bs_heading_deg == 90.0 and isinstance(site.bs_heading_deg, float)
+
+
+def test_a_format_1_file_keeps_its_3gpp_codebook(tmp_path):
+    v1 = dict(MINIMAL, format="meshtwin-site/1")
+    site = load_site(_write(tmp_path, v1))
+    assert site.l2_model == "3gpp" and site.l2_span_deg == (-50.0, 50.0)
+    np.testing.assert_array_equal(site.l2.patterns, l2_codebook().patterns)
+    # written back in format 2 with the model spelled out, it stays the same site
+    again = load_site(save_site(site, tmp_path / "v2.json"))
+    assert again == site and json.loads((tmp_path / "v2.json").read_text())["format"] == SITE_FORMAT
+
+
+def test_the_codebook_model_is_chosen_by_name(tmp_path):
+    d = json.loads(json.dumps(MINIMAL))
+    d["codebook"] = {"l2": {"model": "3gpp"}}
+    site = load_site(_write(tmp_path, d))
+    np.testing.assert_array_equal(site.l2.patterns, l2_codebook().patterns)
+    d["codebook"] = {"l2": {"model": "deepsense", "span_deg": [-40.0, 30.0]}}
+    site = load_site(_write(tmp_path, d))
+    ref = deepsense_l2_codebook(span_deg=(-40.0, 30.0))
+    np.testing.assert_array_equal(site.l2.weights, ref.weights)
 
 
 def test_codebooks_are_built_from_the_parameters():
@@ -154,8 +179,12 @@ def test_structure_errors():
         site_from_dict({"bs": MINIMAL["bs"]})
     with pytest.raises(ValueError, match=r"key 'camera': expected an object"):
         site_from_dict(dict(MINIMAL, camera=[1]))
-    with pytest.raises(ValueError, match=r"key 'format': expected 'meshtwin-site/1', got 'v2'"):
+    with pytest.raises(ValueError, match=r"key 'format': expected 'meshtwin-site/2'.*got 'v2'"):
         site_from_dict(dict(MINIMAL, format="v2"))
+    d = json.loads(json.dumps(MINIMAL))
+    d["codebook"] = {"l2": {"model": "dft"}}
+    with pytest.raises(ValueError, match=r"'codebook\.l2\.model': expected one of"):
+        site_from_dict(d)
     d = json.loads(json.dumps(MINIMAL))
     d["codebook"] = {"l2": {"span_deg": [10, -10]}}
     with pytest.raises(ValueError, match=r"'codebook\.l2\.span_deg': expected \[min, max\]"):
@@ -193,14 +222,20 @@ def test_measured_patterns_file(tmp_path):
     d["codebook"] = {"patterns_file": "cb/patterns.npz"}
     site = load_site(_write(tmp_path, d))
     assert site.patterns_path == tmp_path / "cb" / "patterns.npz"
-    assert site.l2.weights is None  # measured, not synthetic
     assert site.l2.patterns.shape == (64, 180)
+    # weights fitted to the measured patterns, so that coherent beam powers use the same beams
+    fitted = array_patterns(site.l2.weights)
+    err = np.linalg.norm(fitted - site.l2.patterns, axis=1) / np.linalg.norm(
+        site.l2.patterns, axis=1
+    )
+    assert err.max() < 0.05
     np.testing.assert_allclose(site.l2.steering_deg, peaks, atol=0.5)
     grid = angle_grid_deg()
     np.testing.assert_allclose(
         site.l2.patterns[10], np.exp(-0.5 * ((grid - peaks[10]) / 4.0) ** 2), atol=1e-12
     )
-    np.testing.assert_array_equal(site.l1.patterns, l1_codebook().patterns)  # L1 stays synthetic
+    l1 = l1_codebook(span_deg=site.l2_span_deg)
+    np.testing.assert_array_equal(site.l1.patterns, l1.patterns)  # L1 stays synthetic
     # the relative reference survives a save elsewhere
     out = save_site(site, tmp_path / "elsewhere" / "site.json")
     assert json.loads(out.read_text())["codebook"]["patterns_file"] == "../cb/patterns.npz"

@@ -99,18 +99,30 @@ def test_sample_is_a_pure_function_of_its_index(tiny_file):
 
 
 def test_best_beam_points_at_the_ue_in_an_empty_world(tmp_path):
-    s = scenario_from_dict(EMPTY)
-    cb = l2_codebook()
+    # UE azimuths inside the codebook's span: the best beam is the one steered nearest the UE
+    ue = {**EMPTY["ue"], "azimuth_range_deg": [-40.0, 30.0]}
+    s = scenario_from_dict({**EMPTY, "ue": ue})
+    cb = gen.site_for(s).l2
+    assert gen.site_for(s).l2_model == "deepsense"
     bs = BSPose([0.0, 0.0, s.bs.height_m], s.bs.heading_deg)
+    seen = []
     for i in range(s.num_samples):
         r = gen.simulate_sample(s, i)
         az = float(bs.azimuth_deg(r.ue_position_m[None])[0])
+        seen.append(az)
         assert not r.los_blocked
-        if abs(az) < 50:
-            nearest = int(np.argmin(np.abs(cb.steering_deg - az)))
-            assert abs(int(np.argmax(r.powers_mw)) - nearest) <= 1, (az, i)
+        nearest = 1 + int(np.argmin(np.abs(cb.steering_deg[1:-1] - az)))  # a regular beam
+        assert abs(int(np.argmax(r.powers_mw)) - nearest) <= 1, (az, i)
         los = r.paths.is_los
         assert r.paths.azimuth_deg[los][0] == pytest.approx(az, abs=0.01)
+    assert -40.0 - 1e-9 <= min(seen) and max(seen) <= 30.0 + 1e-9
+
+
+def test_the_3gpp_codebook_stays_available_by_name():
+    s = scenario_from_dict({**EMPTY, "radio": {**EMPTY["radio"], "codebook": "3gpp"}})
+    site = gen.site_for(s)
+    assert site.l2_model == "3gpp"
+    np.testing.assert_array_equal(site.l2.patterns, l2_codebook().patterns)
 
 
 def test_measurement_model():
