@@ -197,6 +197,17 @@ def results_markdown(results: dict, heading_level: int = 2, figures: tuple[str, 
     if figures:
         parts.append(f"{h} Figures")
         parts += [f"![{Path(f).stem}]({f})" for f in figures]
+    if results.get("realism"):
+        from meshtwin.benchmark.realism import realism_markdown
+
+        parts += [
+            f"{h} Realism: GPS-LoS on these scenarios beside the real data",
+            "GPS-LoS over every sample of each scenario (not only the test split); in "
+            "parentheses the paper's numbers on the real scenario of the same number. Shares: "
+            "best beam on an edge beam, UE beyond the codebook's steering span, UE outside the "
+            "camera's half field of view, line of sight blocked.",
+            realism_markdown(results["realism"], results.get("codebook")).strip(),
+        ]
     secs = results.get("method_seconds_per_test_sample", {})
     if secs:
         rows = [[_label(m), f"{v:.4f}"] for m, v in secs.items()]

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from meshtwin.beams.hardware import codebook_properties
 from meshtwin.benchmark.methods import (
     MethodContext,
     MethodRankings,
@@ -18,6 +19,7 @@ from meshtwin.benchmark.methods import (
     run_method,
 )
 from meshtwin.benchmark.protocol import BenchmarkConfig, prepare_data
+from meshtwin.benchmark.realism import scenario_realism
 from meshtwin.benchmark.results import Results
 from meshtwin.benchmark.scoring import score_methods
 from meshtwin.benchmark.twins import TwinPredictions, mesh_config, simulate_twins
@@ -75,6 +77,7 @@ def run_benchmark(
 
     t0 = time.perf_counter()
     data = prepare_data(cfg, out, log)
+    realism = {s.name: scenario_realism(s.ds) for s in data.scenarios}
     timings["data"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -100,7 +103,11 @@ def run_benchmark(
         config=dataclasses.asdict(cfg),
         calibration={n: len(v) for n, v in data.calibration.items()},
         fallbacks=dict(twins.fallbacks) if twins else {"ue_inside_mesh": 0, "no_paths": 0},
-        extra={"machine": machine_description()},
+        extra={
+            "machine": machine_description(),
+            "realism": realism,
+            "codebook": codebook_properties(data.l2),
+        },
     )
     if twins is not None:
         _explain(ctx, {r.name: r for r in ranked})

@@ -45,6 +45,7 @@ __all__ = [
     "measure_beam_powers",
     "simulate_sample",
     "site_for",
+    "wideband_channel",
 ]
 
 #: Boltzmann constant times the reference temperature 290 K, in mW/Hz (-174 dBm/Hz).
@@ -117,6 +118,38 @@ def site_for(scenario: Scenario) -> Site:
     )
 
 
+def wideband_channel(
+    coefficients: NDArray, delay_s: NDArray, bandwidth_hz: float, subcarriers: int
+) -> NDArray:
+    """Per-element channel at ``subcarriers`` frequencies spread evenly over the band.
+
+    h_n(f_m) = sum_p c_np exp(-j 2 pi f_m (tau_p - tau_min)), f_m = (m - (M - 1) / 2) B / M
+    (baseband offsets from the carrier, where the coefficients c_np already hold the carrier
+    phase). With M = 1 this is the narrowband channel sum_p c_np.
+
+    Parameters
+    ----------
+    coefficients : ndarray, shape (num_antennas, num_paths), complex
+        Per-element, per-path coefficients at the carrier.
+    delay_s : ndarray, shape (num_paths,)
+        Path delays [s].
+    bandwidth_hz : float
+        Measured bandwidth B [Hz].
+    subcarriers : int
+        Frequencies M >= 1.
+
+    Returns
+    -------
+    ndarray, shape (subcarriers, num_antennas), complex
+    """
+    m = int(subcarriers)
+    f_hz = (np.arange(m) - (m - 1) / 2.0) * (float(bandwidth_hz) / m)
+    tau = np.asarray(delay_s, dtype=np.float64)
+    rel = tau - tau.min() if tau.size else tau
+    phase = np.exp(-2j * np.pi * f_hz[:, None] * rel[None, :])  # (M, num_paths)
+    return phase @ np.asarray(coefficients).T
+
+
 def measure_beam_powers(
     channel: NDArray,
     weights: NDArray,
@@ -126,14 +159,19 @@ def measure_beam_powers(
     snapshots: int,
     rng: np.random.Generator,
 ) -> tuple[NDArray, NDArray]:
-    """The receiver's beam sweep: y_k = mean_s |w_k^H (sqrt(P_tx) g h + n_s)|^2.
+    """The receiver's beam sweep: y_k = mean_{s, m} |w_k^H (sqrt(P_tx) g h_m + n_{s,m})|^2.
+
+    The power detector averages over the ``snapshots`` and, for a wideband channel, over its
+    frequencies m (each with the same per-element noise power, so the signal-to-noise ratio
+    does not depend on how finely the band is sampled).
 
     Parameters
     ----------
-    channel : ndarray, shape (num_antennas,), complex
-        Per-element channel h (amplitude gain).
+    channel : ndarray, shape (num_antennas,) or (num_frequencies, num_antennas), complex
+        Per-element channel h (amplitude gain), narrowband or at several frequencies
+        (:func:`wideband_channel`).
     weights : ndarray, shape (num_beams, num_antennas), complex
-        Combining weights w_k (unit norm).
+        Combining weights w_k (their norm scales signal and noise alike).
     tx_power_dbm : float
         UE transmit power [dBm].
     noise_power_mw : float
@@ -148,13 +186,21 @@ def measure_beam_powers(
     -------
     measured_mw, noiseless_mw : ndarray, shape (num_beams,)
     """
-    signal = np.sqrt(10 ** (tx_power_dbm / 10)) * np.exp(1j * phase_errors_rad) * channel
-    clean = weights.conj() @ signal  # (num_beams,)
-    shape = (weights.shape[0], int(snapshots), weights.shape[1])
+    h = np.asarray(channel)
+    signal = np.sqrt(10 ** (tx_power_dbm / 10)) * np.exp(1j * phase_errors_rad) * h
+    if h.ndim == 1:  # narrowband: one frequency
+        clean = weights.conj() @ signal  # (num_beams,)
+        shape = (weights.shape[0], int(snapshots), weights.shape[1])
+        noise = rng.normal(size=shape) + 1j * rng.normal(size=shape)
+        noise *= np.sqrt(noise_power_mw / 2)
+        noisy = clean[:, None] + np.einsum("kn,ksn->ks", weights.conj(), noise)
+        return np.mean(np.abs(noisy) ** 2, axis=1), np.abs(clean) ** 2
+    clean = signal @ weights.conj().T  # (num_frequencies, num_beams)
+    shape = (int(snapshots), h.shape[0], weights.shape[1])
     noise = rng.normal(size=shape) + 1j * rng.normal(size=shape)
     noise *= np.sqrt(noise_power_mw / 2)
-    noisy = clean[:, None] + np.einsum("kn,ksn->ks", weights.conj(), noise)
-    return np.mean(np.abs(noisy) ** 2, axis=1), np.abs(clean) ** 2
+    noisy = clean[None] + noise @ weights.conj().T  # (snapshots, num_frequencies, num_beams)
+    return np.mean(np.abs(noisy) ** 2, axis=(0, 1)), np.mean(np.abs(clean) ** 2, axis=0)
 
 
 @dataclasses.dataclass
@@ -323,8 +369,13 @@ def simulate_sample(scenario: Scenario, index: int) -> SampleResult:
     t2 = time.perf_counter()
     rng = np.random.default_rng(np.random.SeedSequence([scenario.seed, 6, index]))
     noise_mw = KT_MW_PER_HZ * radio.bandwidth_hz * 10 ** (radio.noise_figure_db / 10)
+    channel = paths.channel
+    if radio.subcarriers > 1:
+        channel = wideband_channel(
+            paths.coefficients, paths.delay_s, radio.bandwidth_hz, radio.subcarriers
+        )
     powers, clean = measure_beam_powers(
-        paths.channel,
+        channel,
         site.l2.weights,
         radio.tx_power_dbm,
         noise_mw,

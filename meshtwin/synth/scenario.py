@@ -262,7 +262,11 @@ class RadioSpec:
 
     Beam power y_k = mean over ``snapshots`` of |w_k^H (sqrt(P_tx) g h + n)|^2 [mW], with
     g = exp(j phi) the per-element hardware phase errors (``phase_error_deg`` standard deviation,
-    fixed per scenario) and n complex white noise of power kTB F per element. ``codebook`` is the
+    fixed per scenario) and n complex white noise of power kTB F per element. With
+    ``subcarriers`` M > 1 the detector also averages over M frequencies spread over
+    ``bandwidth_hz`` (a wideband power measurement: multipath fading that a narrowband channel
+    shows at one frequency averages out over the band); M = 1 is the narrowband model of the first
+    release. ``codebook`` is the
     BS's L2 codebook model (``"deepsense"``: shaped like the testbed's measured codebook;
     ``"3gpp"``: uniform-weight beams with the 3GPP element pattern; see ``docs/codebook.md``).
     """
@@ -277,6 +281,7 @@ class RadioSpec:
     bandwidth_hz: float = 100e6
     noise_figure_db: float = 7.0
     snapshots: int = 8
+    subcarriers: int = 1
     phase_error_deg: float = 5.0
 
     def check(self, path: str) -> None:
@@ -289,6 +294,7 @@ class RadioSpec:
         _in(self.samples_per_src, 1000, 10_000_000, f"{path}.samples_per_src")
         _in(self.bandwidth_hz, 1e3, 1e10, f"{path}.bandwidth_hz")
         _in(self.snapshots, 1, 1000, f"{path}.snapshots")
+        _in(self.subcarriers, 1, 1024, f"{path}.subcarriers")
         _in(self.phase_error_deg, 0.0, 180.0, f"{path}.phase_error_deg")
 
 

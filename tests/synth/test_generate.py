@@ -138,6 +138,29 @@ def test_measurement_model():
     assert 10 * np.log10(gen.KT_MW_PER_HZ * 100e6 * 10**0.7) == pytest.approx(-87.0, abs=0.05)
 
 
+def test_wideband_channel_two_ray_analytic():
+    # two equal rays in anti-phase at the carrier, 20 ns apart: a deep narrowband notch that the
+    # band average fills in: mean_m |1 - exp(-j 2 pi f_m tau)|^2 = 2 - 2 mean_m cos(2 pi f_m tau)
+    a = steering_vector(10.0)
+    coeff = np.stack([a, -a], axis=1)  # (16, 2)
+    tau = np.array([50e-9, 70e-9])
+    narrow = gen.wideband_channel(coeff, tau, 100e6, 1)
+    np.testing.assert_allclose(narrow[0], coeff.sum(axis=1), atol=1e-15)
+    h = gen.wideband_channel(coeff, tau, 100e6, 32)
+    f = (np.arange(32) - 15.5) * 100e6 / 32
+    expected = 2.0 - 2.0 * np.mean(np.cos(2 * np.pi * f * 20e-9))
+    gain = np.mean(np.abs(h[:, 0]) ** 2)
+    assert gain == pytest.approx(expected, rel=1e-12)
+    assert gain > 1.5  # nearly the two rays' power sum, not the notch
+    w = l2_codebook().weights
+    _, clean = gen.measure_beam_powers(h, w, 0.0, 0.0, np.zeros(16), 2, np.random.default_rng(0))
+    np.testing.assert_allclose(clean, np.mean(np.abs(h @ w.conj().T) ** 2, axis=0), rtol=1e-12)
+    noise_only, _ = gen.measure_beam_powers(
+        0 * h, w, 0.0, 1e-9, np.zeros(16), 50, np.random.default_rng(1)
+    )
+    np.testing.assert_allclose(noise_only.mean(), 1e-9, rtol=0.05)  # same floor as narrowband
+
+
 def test_generation_resumes_and_never_leaves_partial_samples(tmp_path, tiny_file, monkeypatch):
     s = load_scenario(tiny_file)
     root = tmp_path / "out"
