@@ -37,6 +37,7 @@ def main() -> None:
     )
 
     from meshtwin.adapt.linear import fit_linear
+    from meshtwin.beams import unit_peak
     from meshtwin.propagation.point_reflector import angular_profile
 
     rng = np.random.default_rng(0)
@@ -50,7 +51,7 @@ def main() -> None:
     dt = time.perf_counter() - t0
     print(f"point mode: {n} samples x 10 reflectors in {dt:.2f} s = {n / dt:,.0f} samples/s")
 
-    x = prof[:100] / np.abs(prof[:100]).max(axis=1, keepdims=True)
+    x = unit_peak(prof[:100])
     y = np.roll(x, 3, axis=1)
     for method in ("sgd", "ridge"):
         t0 = time.perf_counter()
@@ -67,7 +68,7 @@ def main() -> None:
         gt_rt = summary["mean_timings_s_per_sample"]["ray_tracing"]
         from meshtwin.data import read_scenario
         from meshtwin.propagation.point_reflector import simulate_point
-        from meshtwin.propagation.sionna_mesh import MeshConfig, MeshSimulator
+        from meshtwin.propagation.sionna_mesh import MeshSimConfig, MeshSimulator
         from meshtwin.workflows import twin_for_sample
 
         ds = read_scenario(data)
@@ -76,7 +77,7 @@ def main() -> None:
         for row in range(len(ds)):
             twin = twin_for_sample(ds, row)
             t0 = time.perf_counter()
-            res = MeshSimulator(twin, l2, l1, MeshConfig(max_depth=2)).simulate()
+            res = MeshSimulator(twin, l2, l1, MeshSimConfig.of(max_depth=2)).simulate()
             times.append(time.perf_counter() - t0)
             mesh_best.append(int(np.argmax(res.l2_powers)))
             point_best.append(

@@ -45,13 +45,13 @@ def main() -> None:
         from meshtwin.data import read_scenario
         from meshtwin.perception.oracle import oracle_perception
         from meshtwin.reconstruct.build import build_twin
-        from meshtwin.reconstruct.meshing import MeshConfig
+        from meshtwin.reconstruct.meshing import MeshingConfig
         from meshtwin.twin import TwinWarning
 
         ds = read_scenario(data)
         site = ds.site
         shape = (site.camera.intrinsics.height_px, site.camera.intrinsics.width_px)
-        config = MeshConfig(solid=args.solid)
+        config = MeshingConfig(solid=args.solid)
         print(
             f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
             f"{platform.python_version()}; image {shape[1]}x{shape[0]}, oracle perception"
@@ -65,15 +65,7 @@ def main() -> None:
                 t1 = time.perf_counter()
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", TwinWarning)
-                    twin = build_twin(
-                        per,
-                        site.camera,
-                        site.bs,
-                        site.bs_latlon_deg,
-                        ds.ue_latlon_deg[row, 0],
-                        site.ue_antenna_height_m,
-                        config,
-                    )
+                    twin = build_twin(per, site, ds.ue_latlon_deg[row, 0], meshing=config)
                 t2 = time.perf_counter()
                 twin.save(Path(tmp) / "twin")
                 t3 = time.perf_counter()

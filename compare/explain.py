@@ -32,7 +32,7 @@ def main(argv=None) -> int:
     from meshtwin.data import read_scenario
     from meshtwin.explain import explain_sample
     from meshtwin.propagation.point_reflector import simulate_point
-    from meshtwin.propagation.sionna_mesh import MeshConfig, MeshSimulator
+    from meshtwin.propagation.sionna_mesh import MeshSimConfig, MeshSimulator
     from meshtwin.tasks import measured_profiles
     from meshtwin.workflows import twin_for_sample
 
@@ -44,7 +44,7 @@ def main(argv=None) -> int:
     twin = twin_for_sample(ds, row, a.perception, a.noise)
     l2, l1 = ds.site.l2, ds.site.l1
     point = simulate_point(twin, l2.patterns, l1.patterns)
-    mesh = MeshSimulator(twin, l2, l1, MeshConfig(max_depth=a.max_depth)).simulate()
+    mesh = MeshSimulator(twin, l2, l1, MeshSimConfig.of(max_depth=a.max_depth)).simulate()
     profiles = {
         "measured (Eq. 1)": measured_profiles(ds.powers[row][None], l2.patterns)[0],
         "DT point": point.profile,

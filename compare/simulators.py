@@ -30,12 +30,6 @@ from pathlib import Path
 import numpy as np
 
 
-def _unit(p):
-    p = np.asarray(p, dtype=float)
-    peak = np.max(np.abs(p))
-    return p / peak if peak > 0 else p
-
-
 def _true(ds, row):
     from meshtwin.propagation.base import profile_from_paths
 
@@ -65,10 +59,10 @@ def evaluate_configuration(
     rays=100_000,
 ) -> dict:
     """Metrics of one simulator configuration over ``rows`` of a dataset."""
-    from meshtwin.beams import angle_grid_deg
+    from meshtwin.beams import angle_grid_deg, unit_peak
     from meshtwin.propagation.point_reflector import simulate_point
-    from meshtwin.propagation.sionna_mesh import MeshConfig, MeshSimulator, UEInsideMeshError
-    from meshtwin.reconstruct.meshing import MeshConfig as MeshingConfig
+    from meshtwin.propagation.sionna_mesh import MeshSimConfig, MeshSimulator, UEInsideMeshError
+    from meshtwin.reconstruct.meshing import MeshingConfig
     from meshtwin.workflows import twin_for_sample
 
     l2, l1 = ds.site.l2, ds.site.l1
@@ -89,13 +83,13 @@ def evaluate_configuration(
                     twin,
                     l2,
                     l1,
-                    MeshConfig(max_depth=max_depth, diffuse=diffuse, samples_per_src=rays),
+                    MeshSimConfig.of(max_depth=max_depth, diffuse=diffuse, samples_per_src=rays),
                 ).simulate()
             except UEInsideMeshError:
                 skipped += 1
                 continue
         m["t"].append(time.perf_counter() - t0)
-        a, b = _unit(res.profile), _unit(true_prof)
+        a, b = unit_peak(res.profile, axis=None), unit_peak(true_prof, axis=None)
         m["corr"].append(float(np.corrcoef(a, b)[0, 1]))
         m["mse"].append(float(np.mean((a - b) ** 2)))
         m["peak_err"].append(float(abs(grid[np.argmax(a)] - grid[np.argmax(b)])))

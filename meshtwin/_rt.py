@@ -1,4 +1,4 @@
-"""Thin adapter around Sionna RT / Mitsuba: scenes from :class:`MeshObject` lists, path tracing
+"""Thin adapter around Sionna RT / Mitsuba: scenes from :class:`SceneObject` lists, path tracing
 to the BS array, and ray casting for renders. Nothing outside this module touches Sionna objects;
 everything that crosses its boundary is NumPy.
 
@@ -23,7 +23,7 @@ from meshtwin.constants import (
     ELEMENT_SPACING_WAVELENGTHS,
     NUM_ANTENNAS,
 )
-from meshtwin.geometry import MeshObject
+from meshtwin.geometry import SceneObject
 from meshtwin.materials import MATERIALS
 
 __all__ = [
@@ -155,7 +155,7 @@ class RTScene:
         return np.where(inside, lut[np.clip(ids, 0, lut.size - 1)], -1)
 
 
-def _mi_mesh(mi, obj: MeshObject):
+def _mi_mesh(mi, obj: SceneObject):
     props = mi.Properties()
     props["face_normals"] = True
     mesh = mi.Mesh(
@@ -174,7 +174,7 @@ def _mi_mesh(mi, obj: MeshObject):
 
 
 def build_rt_scene(
-    objects: Sequence[MeshObject],
+    objects: Sequence[SceneObject],
     frequency_hz: float = CARRIER_FREQUENCY_HZ,
     num_antennas: int = NUM_ANTENNAS,
     spacing_wavelengths: float = ELEMENT_SPACING_WAVELENGTHS,
@@ -185,7 +185,7 @@ def build_rt_scene(
 
     Parameters
     ----------
-    objects : sequence of MeshObject
+    objects : sequence of SceneObject
         Names must be unique.
     frequency_hz : float
         Carrier [Hz].

@@ -22,7 +22,7 @@ from meshtwin.simulate_run import make_simulator, plot_profile
 
 if TYPE_CHECKING:
     from meshtwin.adapt.linear import LinearAdaptation
-    from meshtwin.adapt.materials import MaterialFit
+    from meshtwin.adapt.material_fit import MaterialFit
     from meshtwin.data import Dataset
     from meshtwin.propagation.base import SimulationResult
     from meshtwin.twin import DigitalTwin
@@ -151,7 +151,7 @@ def _fit_materials(
     seed: int,
 ) -> MaterialFit:
     """Fit the materials and gains, save them and a plot of the loss curve."""
-    from meshtwin.adapt.materials import CalibrationSample, fit_materials
+    from meshtwin.adapt.material_fit import CalibrationSample, fit_materials
 
     samples = [CalibrationSample(t, ds.powers[r]) for r, t in twins]
     fit = fit_materials(

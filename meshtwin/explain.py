@@ -94,14 +94,13 @@ def _draw_image_panel(ax, twin, image_rgb: np.ndarray, title: str) -> None:
 
 def _draw_profile_panel(ax, twin, profiles: dict) -> None:
     """The profiles (unit peak) on one axis, with the reflectors' and the UE's azimuths."""
-    from meshtwin.beams import angle_grid_deg
+    from meshtwin.beams import angle_grid_deg, unit_peak
     from meshtwin.classes import CLASS_COLOURS
 
     grid = angle_grid_deg()
     for label, prof in profiles.items():
         p = np.asarray(prof, dtype=float)
-        peak = np.max(np.abs(p)) if np.all(np.isfinite(p)) else 0.0
-        ax.plot(grid, p / peak if peak > 0 else p, label=label)
+        ax.plot(grid, unit_peak(p, axis=None) if np.all(np.isfinite(p)) else p, label=label)
     for o in twin.objects:
         if o.reflector is not None:
             ax.axvline(

@@ -1,6 +1,6 @@
 """Triangle-mesh objects shared by the synthetic worlds and the twin, and primitive builders.
 
-A :class:`MeshObject` is plain NumPy: vertices (num_vertices, 3) float64 in metres (world ENU),
+A :class:`SceneObject` is plain NumPy: vertices (num_vertices, 3) float64 in metres (world ENU),
 faces (num_faces, 3) int64 indices, counter-clockwise seen from outside (outward normals). Sionna,
 Mitsuba and open3d objects are built from it inside their adapters only.
 """
@@ -17,7 +17,7 @@ from meshtwin.classes import CLASS_IDS
 from meshtwin.materials import MATERIALS
 
 __all__ = [
-    "MeshObject",
+    "SceneObject",
     "box",
     "check_mesh",
     "cylinder",
@@ -55,8 +55,13 @@ def check_mesh(vertices: NDArray, faces: NDArray, name: str) -> None:
 
 
 @dataclasses.dataclass(frozen=True)
-class MeshObject:
-    """One object of a scene: a named triangle mesh with a class and a radio material.
+class SceneObject:
+    """One object of a radio scene: a named triangle mesh with a class and a radio material.
+
+    What the ray tracer and the renderer take (one Sionna ``SceneObject`` each in
+    :mod:`meshtwin._rt`): the synthetic worlds' objects, and a twin's meshes with their identity
+    (:meth:`meshtwin.twin.DigitalTwin.radio_objects`). A twin object's own geometry is a
+    :class:`meshtwin.reconstruct.meshing.ReconstructedMesh` (no name, class or material).
 
     Attributes
     ----------

@@ -45,13 +45,11 @@ def plot_profile(path: str | os.PathLike[str], curves: Mapping[str, ArrayLike], 
     title : str
     """
     from meshtwin._plot import pyplot, save_figure
-    from meshtwin.beams import angle_grid_deg
+    from meshtwin.beams import angle_grid_deg, unit_peak
 
     fig, ax = pyplot().subplots(figsize=(7, 3.2), dpi=120)
     for label, prof in curves.items():
-        p = np.asarray(prof, dtype=float)
-        peak = np.max(np.abs(p))
-        ax.plot(angle_grid_deg(), p / peak if peak > 0 else p, label=label)
+        ax.plot(angle_grid_deg(), unit_peak(prof, axis=None), label=label)
     ax.set_xlabel("azimuth from boresight [deg] (+ = left)")
     ax.set_ylabel("profile / peak")
     ax.set_xlim(-90, 89)
@@ -88,9 +86,9 @@ def make_simulator(
         from meshtwin.propagation.point_reflector import simulate_point
 
         return lambda: simulate_point(twin, l2.patterns, l1.patterns)
-    from meshtwin.propagation.sionna_mesh import MeshConfig, MeshSimulator
+    from meshtwin.propagation.sionna_mesh import MeshSimConfig, MeshSimulator
 
-    sim = MeshSimulator(twin, l2, l1, MeshConfig(max_depth=max_depth))
+    sim = MeshSimulator(twin, l2, l1, MeshSimConfig.of(max_depth=max_depth))
     return sim.simulate
 
 

@@ -36,9 +36,9 @@ from numpy.typing import NDArray
 from meshtwin._io import atomic_write
 from meshtwin.camera import BSPose, Camera, CameraIntrinsics, CameraPose
 from meshtwin.classes import CLASS_COLOURS
-from meshtwin.geometry import MeshObject
+from meshtwin.geometry import SceneObject
 from meshtwin.materials import MATERIALS
-from meshtwin.reconstruct.meshing import ObjectMesh
+from meshtwin.reconstruct.meshing import ReconstructedMesh
 
 __all__ = ["TWIN_FORMAT", "DigitalTwin", "PointReflector", "TwinObject", "TwinWarning"]
 
@@ -88,7 +88,7 @@ class TwinObject:
         Back-projected pixels, ENU [m].
     reflector : PointReflector or None
         None for classes that are not point reflectors, and for the UE.
-    mesh : ObjectMesh or None
+    mesh : ReconstructedMesh or None
         None when the object was too small to mesh.
     is_ue : bool
     """
@@ -111,7 +111,7 @@ class DigitalTwin:
     Attributes
     ----------
     objects : tuple of TwinObject
-    ground : ObjectMesh
+    ground : ReconstructedMesh
         The ground plane z = 0.
     camera : Camera
     bs : BSPose
@@ -150,16 +150,16 @@ class DigitalTwin:
         """UE antenna in the BS frame, shape (3,) [m]."""
         return self.bs.world_to_bs(self.ue_position_m[None])[0]
 
-    def radio_objects(self, include_ue: bool = False) -> list[MeshObject]:
+    def radio_objects(self, include_ue: bool = False) -> list[SceneObject]:
         """The meshes a ray tracer sees: every meshed object (not the UE's) and the ground."""
         out = [
-            MeshObject("ground", self.ground.vertices_m, self.ground.faces, "ground", "asphalt", 1)
+            SceneObject("ground", self.ground.vertices_m, self.ground.faces, "ground", "asphalt", 1)
         ]
         for o in self.objects:
             if o.mesh is None or (o.is_ue and not include_ue):
                 continue
             out.append(
-                MeshObject(
+                SceneObject(
                     o.name,
                     o.mesh.vertices_m,
                     o.mesh.faces,
@@ -339,7 +339,7 @@ class DigitalTwin:
 
         def mesh(entry):
             tm = trimesh.load(root / entry["file"], process=False, force="mesh")
-            return ObjectMesh(
+            return ReconstructedMesh(
                 np.asarray(tm.vertices, dtype=np.float64),
                 np.asarray(tm.faces, dtype=np.int64),
                 entry["method"],

@@ -18,7 +18,7 @@ from meshtwin.data.site import Site, load_site
 from meshtwin.perception.base import PerceptionError, PerceptionResult
 
 if TYPE_CHECKING:
-    from meshtwin.reconstruct.meshing import MeshConfig
+    from meshtwin.reconstruct.meshing import MeshingConfig
     from meshtwin.twin import DigitalTwin
 
 __all__ = [
@@ -317,7 +317,7 @@ def _perceive_sample(
 
 
 def build_and_save(
-    inputs: BuildInputs, out_dir: PathLike, mesh_config: MeshConfig | None = None
+    inputs: BuildInputs, out_dir: PathLike, meshing: MeshingConfig | None = None
 ) -> BuiltTwin:
     """Build the twin of perceived inputs and write it into a folder.
 
@@ -328,7 +328,7 @@ def build_and_save(
     out_dir : str or PathLike
         Folder to write (replaced as a whole): ``twin.json``, ``twin.glb``, ``points.npz``,
         ``meshes/*.ply`` and ``sionna/scene.xml``.
-    mesh_config : meshtwin.reconstruct.meshing.MeshConfig, optional
+    meshing : meshtwin.reconstruct.meshing.MeshingConfig, optional
         Meshing method, solids and triangle budget; default the builder's.
 
     Returns
@@ -345,12 +345,9 @@ def build_and_save(
         warnings.simplefilter("always", TwinWarning)
         twin = build_twin(
             inputs.perception,
-            inputs.site.camera,
-            inputs.site.bs,
-            inputs.site.bs_latlon_deg,
+            inputs.site,
             inputs.ue_latlon_deg,
-            inputs.site.ue_antenna_height_m,
-            mesh_config,
+            meshing=meshing,
             source=inputs.source,
         )
     t_build = time.perf_counter()
@@ -362,7 +359,7 @@ def build_and_save(
 
 
 def twin_for_sample(
-    ds, row: int, perception: str = "oracle", noise: str = "mild", seed: int = 0, mesh_config=None
+    ds, row: int, perception: str = "oracle", noise: str = "mild", seed: int = 0, meshing=None
 ):
     """Build the twin of one dataset row (synthetic data: oracle or noisy perception).
 
@@ -379,7 +376,7 @@ def twin_for_sample(
         Noise preset of the ``noisy`` backend: ``"clean"``, ``"mild"`` or ``"harsh"``.
     seed : int
         Base seed of the ``noisy`` backend; the row's sample index is added to it.
-    mesh_config : meshtwin.reconstruct.meshing.MeshConfig, optional
+    meshing : meshtwin.reconstruct.meshing.MeshingConfig, optional
 
     Returns
     -------
@@ -399,12 +396,9 @@ def twin_for_sample(
         warnings.simplefilter("ignore", TwinWarning)
         twin = build_twin(
             per,
-            site.camera,
-            site.bs,
-            site.bs_latlon_deg,
+            site,
             np.asarray(ds.ue_latlon_deg[row]).reshape(-1, 2)[-1],
-            site.ue_antenna_height_m,
-            mesh_config,
+            meshing=meshing,
             source={
                 "dataset": str(ds.root),
                 "index": int(ds.index[row]),

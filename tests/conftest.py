@@ -1,6 +1,7 @@
 """Session fixtures shared by the test folders: tiny synthetic scenarios that ray trace in a few
 seconds, generated once per test session."""
 
+import dataclasses
 import json
 
 import pytest
@@ -106,16 +107,9 @@ _BY_HAND = {
 }
 _FROM_PERCEPTION = {
     "perception": None,
-    "bs": None,
-    "bs_m": (0.0, 0.0, 5.0),
-    "heading_deg": 0.0,
-    "camera": None,
-    "camera_px": (64, 36),
-    "fov_deg": 110.0,
-    "reference_latlon_deg": TWIN_REFERENCE_LATLON_DEG,
+    "site": None,
     "ue_latlon_deg": TWIN_UE_LATLON_DEG,
-    "ue_antenna_height_m": 1.6,
-    "mesh_config": None,
+    "meshing": None,
     "source": None,
     "quiet": True,
 }
@@ -123,10 +117,28 @@ _FROM_SAMPLE = {
     "sample": None,
     "perception": None,
     "ue_antenna_height_m": None,
-    "mesh_config": None,
+    "meshing": None,
     "source": None,
     "quiet": True,
 }
+
+
+def _default_site():
+    """The site of a twin built from a perception without ``site``: the by-hand defaults (BS 5 m
+    above :data:`TWIN_REFERENCE_LATLON_DEG` facing north, a 64 x 36 px camera of 110 deg, the UE
+    antenna 1.6 m above the ground)."""
+    from meshtwin.data.site import Site
+
+    return Site(
+        "make_twin",
+        *TWIN_REFERENCE_LATLON_DEG,
+        bs_height_m=5.0,
+        bs_heading_deg=0.0,
+        image_width_px=64,
+        image_height_px=36,
+        hfov_deg=110.0,
+        ue_antenna_height_m=1.6,
+    )
 
 
 def _options(defaults: dict, overrides: dict, way: str) -> dict:
@@ -153,7 +165,7 @@ def _box_object(spec: dict, index: int, bs):
     from meshtwin.constants import REFLECTANCE_BY_CLASS
     from meshtwin.materials import material_for_class
     from meshtwin.reconstruct.build import REFLECTOR_CLASS
-    from meshtwin.reconstruct.meshing import ObjectMesh
+    from meshtwin.reconstruct.meshing import ReconstructedMesh
     from meshtwin.twin import PointReflector, TwinObject
 
     keys = {"size_m", "base_m", "class_name", "material", "object_id", "reflector_m", "reflectance"}
@@ -175,11 +187,11 @@ def _box_object(spec: dict, index: int, bs):
         spec.get("material", material_for_class(cls).name),
         np.zeros((1, 3), np.float32),
         reflector,
-        ObjectMesh(v, f, "box"),
+        ReconstructedMesh(v, f, "box"),
     )
 
 
-def _built(o: dict, *args):
+def _built(o: dict, perception, site, ue_latlon_deg):
     import warnings
 
     from meshtwin.reconstruct.build import build_twin
@@ -188,7 +200,7 @@ def _built(o: dict, *args):
     with warnings.catch_warnings():
         if o["quiet"]:
             warnings.simplefilter("ignore", TwinWarning)
-        return build_twin(*args, o["mesh_config"], o["source"])
+        return build_twin(perception, site, ue_latlon_deg, meshing=o["meshing"], source=o["source"])
 
 
 @pytest.fixture(scope="session")
@@ -210,13 +222,14 @@ def make_twin(request):
       ``reflector_m`` (position of its point reflector; none without it) with ``reflectance``
       (its class's, 1 for a class without one). A box spec's name is ``<class_name>_<object_id>``,
       its score 1 and its points one point at the origin.
-    * **From a perception** (``perception=PerceptionResult``): :func:`build_twin` with the BS and
-      camera above, ``reference_latlon_deg``, the UE's GPS fix ``ue_latlon_deg`` (default
-      :data:`TWIN_UE_LATLON_DEG`) at ``ue_antenna_height_m`` (1.6), ``mesh_config``, ``source``.
+    * **From a perception** (``perception=PerceptionResult``): :func:`build_twin` on ``site``
+      (a ``Site``; default the by-hand BS and camera above, at :data:`TWIN_REFERENCE_LATLON_DEG`
+      with the UE antenna 1.6 m high), the UE's GPS fix ``ue_latlon_deg`` (default
+      :data:`TWIN_UE_LATLON_DEG`), ``meshing``, ``source``.
     * **From a sample** (``sample=row``): :func:`build_twin` on the oracle perception of row
-      ``row`` of the tiny synthetic dataset (``tiny_ds``, generated on first use), with its site's
-      camera, BS and reference and the row's UE GPS fix; ``perception`` replaces the oracle's,
-      ``ue_antenna_height_m`` defaults to the site's; ``mesh_config``, ``source``.
+      ``row`` of the tiny synthetic dataset (``tiny_ds``, generated on first use), with its site
+      and the row's UE GPS fix; ``perception`` replaces the oracle's, ``ue_antenna_height_m``
+      replaces the site's; ``meshing``, ``source``.
 
     ``quiet=True`` (default) silences the ``TwinWarning`` warnings of build_twin ("UE not seen",
     ...); with ``quiet=False`` they reach the caller.
@@ -226,7 +239,7 @@ def make_twin(request):
         import numpy as np
 
         from meshtwin import geometry as g
-        from meshtwin.reconstruct.meshing import ObjectMesh
+        from meshtwin.reconstruct.meshing import ReconstructedMesh
         from meshtwin.twin import DigitalTwin
 
         if overrides.get("sample") is not None:
@@ -240,27 +253,14 @@ def make_twin(request):
             if per is None:
                 per = oracle_perception(ds.sidecar_paths[row], (k.height_px, k.width_px))
             height = o["ue_antenna_height_m"]
-            return _built(
-                o,
-                per,
-                ds.site.camera,
-                ds.site.bs,
-                ds.site.bs_latlon_deg,
-                ds.ue_latlon_deg[row, 0],
-                ds.site.ue_antenna_height_m if height is None else height,
-            )
+            site = ds.site
+            if height is not None:
+                site = dataclasses.replace(site, ue_antenna_height_m=height)
+            return _built(o, per, site, ds.ue_latlon_deg[row, 0])
         if overrides.get("perception") is not None:
             o = _options(_FROM_PERCEPTION, overrides, "perception=")
-            bs, cam = _bs_and_camera(o)
-            return _built(
-                o,
-                o["perception"],
-                cam,
-                bs,
-                o["reference_latlon_deg"],
-                o["ue_latlon_deg"],
-                o["ue_antenna_height_m"],
-            )
+            site = o["site"] if o["site"] is not None else _default_site()
+            return _built(o, o["perception"], site, o["ue_latlon_deg"])
         o = _options(_BY_HAND, overrides, "by hand")
         bs, cam = _bs_and_camera(o)
         objects = tuple(
@@ -272,7 +272,7 @@ def make_twin(request):
         gv, gf = g.quad([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]])
         return DigitalTwin(
             objects,
-            ObjectMesh(gv, gf, "plane"),
+            ReconstructedMesh(gv, gf, "plane"),
             cam,
             bs,
             np.asarray(o["reference_latlon_deg"], dtype=np.float64),

@@ -43,6 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from meshtwin._io import atomic_write
+from meshtwin.beams.profile import unit_peak
 from meshtwin.constants import NUM_ANGLE_BINS
 
 __all__ = [
@@ -52,7 +53,6 @@ __all__ = [
     "LinearAdaptation",
     "fit_beam_linear",
     "fit_linear",
-    "normalise_profiles",
 ]
 
 #: Fewer usable calibration samples than this is refused.
@@ -65,13 +65,6 @@ RIDGE_GRID: tuple[float, ...] = tuple(10.0**k for k in range(-3, 5))
 
 class CalibrationError(ValueError):
     """The calibration set cannot support a fit (too small, wrong shape, other codebook)."""
-
-
-def normalise_profiles(profiles: ArrayLike) -> NDArray:
-    """Divide each profile (num_samples, 180) by its peak absolute value (rows of 0 stay 0)."""
-    p = np.asarray(profiles, dtype=np.float64)
-    peak = np.max(np.abs(p), axis=-1, keepdims=True)
-    return np.divide(p, peak, out=np.zeros_like(p), where=peak > 0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,7 +101,7 @@ class LinearAdaptation:
             raise CalibrationError(
                 f"this adaptation was fitted for another configuration (differs in {diff})"
             )
-        return normalise_profiles(profiles) @ self.matrix.T
+        return unit_peak(profiles, fill=0.0) @ self.matrix.T
 
     def save(self, path: str | Path) -> Path:
         """Write ``<path>.npz`` (matrix, loss curve) and ``<path>.json`` (method, config)."""
@@ -150,7 +143,7 @@ def _check(twin_profiles: ArrayLike, measured_profiles: ArrayLike):
     if x.shape[0] != y.shape[0]:
         raise CalibrationError(f"{x.shape[0]} twin profiles but {y.shape[0]} measured profiles")
     ok = _usable(x, y, "profiles")
-    return normalise_profiles(x[ok]), normalise_profiles(y[ok]), int((~ok).sum())
+    return unit_peak(x[ok], fill=0.0), unit_peak(y[ok], fill=0.0), int((~ok).sum())
 
 
 def _usable(x: NDArray, y: NDArray, what: str) -> NDArray:
@@ -348,7 +341,7 @@ def fit_beam_linear(
     ok = _usable(x, y, "profiles or powers")
     if int(folds) < 2:
         raise ValueError(f"folds must be >= 2, got {folds}")
-    xs, ys = normalise_profiles(x[ok]), normalise_profiles(y[ok])
+    xs, ys = unit_peak(x[ok], fill=0.0), unit_peak(y[ok], fill=0.0)
     bs = b / np.max(np.abs(b))
     n = xs.shape[0]
     grid = tuple(float(v) for v in ridge_grid)

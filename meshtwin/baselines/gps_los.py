@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from meshtwin.beams.codebook import Codebook, pattern_at
 from meshtwin.camera import BSPose
-from meshtwin.geo import latlon_to_enu
+from meshtwin.gps import latlon_to_enu
 from meshtwin.metrics import rank_beams
 
 __all__ = ["gps_los_ranking", "gps_los_scores", "ue_azimuth_deg"]

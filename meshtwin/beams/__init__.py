@@ -11,7 +11,7 @@ from meshtwin.beams.codebook import (
     pattern_at,
     save_patterns,
 )
-from meshtwin.beams.profile import profile_to_beam_powers, reconstruct_profile
+from meshtwin.beams.profile import profile_to_beam_powers, reconstruct_profile, unit_peak
 
 __all__ = [
     "Codebook",
@@ -27,4 +27,5 @@ __all__ = [
     "reconstruct_profile",
     "save_patterns",
     "steering_vector",
+    "unit_peak",
 ]

@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from meshtwin.constants import NUM_ANGLE_BINS, PROFILE_TOP_K
 
-__all__ = ["profile_to_beam_powers", "reconstruct_profile"]
+__all__ = ["profile_to_beam_powers", "reconstruct_profile", "unit_peak"]
 
 
 def _check_patterns(patterns: ArrayLike) -> NDArray:
@@ -137,3 +137,43 @@ def profile_to_beam_powers(profile: ArrayLike, patterns: ArrayLike) -> NDArray:
             f"profile: expected shape (num_samples, {NUM_ANGLE_BINS}), got {np.shape(profile)}"
         )
     return r @ b.T
+
+
+def unit_peak(x: ArrayLike, axis: int | None = -1, *, fill: float | None = None) -> NDArray:
+    """Scale to unit peak: divide each slice along ``axis`` by its largest absolute value.
+
+    Profiles, beam powers and patterns are compared by shape, not scale (the twin's path gains
+    and the measured powers differ by unknown transmit power and losses); this is the one place
+    that removes the scale.
+
+    Parameters
+    ----------
+    x : array_like, shape (..., n)
+        Linear profiles, beam powers or patterns, e.g. (num_samples, 180); converted to float64.
+    axis : int or None
+        Axis along which each peak is taken (default the last: one peak per profile of a stack);
+        None: one peak over the whole array.
+    fill : float, optional
+        Value given to every entry of a slice without a positive peak (all zeros, or holding a
+        NaN). None (default): such a slice comes back unchanged, so that NaN (not measured) stays
+        NaN and zeros stay zeros.
+
+    Returns
+    -------
+    ndarray, float64, shape of ``x``
+        ``x / max(|x|)`` slice by slice (one IEEE division per entry; the peak entry becomes 1,
+        or -1 if negative); a new array.
+
+    Examples
+    --------
+    >>> unit_peak([[1.0, 4.0, 2.0], [0.0, 0.0, 0.0], [2.0, np.nan, 4.0]]).tolist()
+    [[0.25, 1.0, 0.5], [0.0, 0.0, 0.0], [2.0, nan, 4.0]]
+    >>> unit_peak([[2.0, np.nan], [0.0, 0.0]], fill=0.0).tolist()
+    [[0.0, 0.0], [0.0, 0.0]]
+    >>> unit_peak([[1.0, 2.0], [4.0, -8.0]], axis=None).tolist()
+    [[0.125, 0.25], [0.5, -1.0]]
+    """
+    p = np.asarray(x, dtype=np.float64)
+    peak = np.max(np.abs(p), axis=axis, keepdims=True)
+    out = p.copy() if fill is None else np.full_like(p, fill)
+    return np.divide(p, peak, out=out, where=peak > 0)

@@ -41,7 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from meshtwin.benchmark.protocol import BenchmarkConfig, BenchmarkData
-from meshtwin.benchmark.twins import TwinPredictions, mesh_config
+from meshtwin.benchmark.twins import TwinPredictions, mesh_sim_config
 
 __all__ = [
     "TRAINED_ON",
@@ -378,7 +378,7 @@ register(
     twin="mesh",
 )
 def _dt_mesh_calibrated(ctx: MethodContext, seed: int) -> Prediction:
-    from meshtwin.adapt.materials import CalibrationSample, fit_materials
+    from meshtwin.adapt.material_fit import CalibrationSample, fit_materials
     from meshtwin.propagation.sionna_mesh import MeshSimulator, UEInsideMeshError
 
     data, twins, cfg = ctx.data, ctx.require_twins(), ctx.cfg
@@ -391,7 +391,7 @@ def _dt_mesh_calibrated(ctx: MethodContext, seed: int) -> Prediction:
         f"dt_mesh_calibrated: materials fitted on {len(samples)} samples, loss "
         f"{mfit.loss_curve[0]:.2f} -> {mfit.loss_curve[-1]:.2f} dB^2"
     )
-    sim_cfg = mesh_config(cfg)
+    sim_cfg = mesh_sim_config(cfg)
     ranks, l1_ranks = [], []
     for k in ctx.wrap(data.test_keys, desc="calibrated mesh"):
         try:

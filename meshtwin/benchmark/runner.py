@@ -20,7 +20,7 @@ from meshtwin.benchmark.methods import (
 from meshtwin.benchmark.protocol import BenchmarkConfig, prepare_data
 from meshtwin.benchmark.results import Results
 from meshtwin.benchmark.scoring import score_methods
-from meshtwin.benchmark.twins import TwinPredictions, mesh_config, simulate_twins
+from meshtwin.benchmark.twins import TwinPredictions, mesh_sim_config, simulate_twins
 
 __all__ = ["machine_description", "run_benchmark"]
 
@@ -143,7 +143,7 @@ def _explain(ctx: MethodContext, ranked: dict[str, MethodRankings]) -> None:
         from meshtwin.propagation.sionna_mesh import MeshSimulator
 
         mesh_res = MeshSimulator(
-            twins.twins[key], ds.site.l2, ds.site.l1, mesh_config(ctx.cfg)
+            twins.twins[key], ds.site.l2, ds.site.l1, mesh_sim_config(ctx.cfg)
         ).simulate()
     with Image.open(ds.image_paths[row][-1]) as im:
         rgb = np.asarray(im.convert("RGB"))

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from meshtwin.benchmark.protocol import BenchmarkConfig, BenchmarkData, SampleKey
 
-__all__ = ["TwinPredictions", "mesh_config", "simulate_twins"]
+__all__ = ["TwinPredictions", "mesh_sim_config", "simulate_twins"]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -55,11 +55,11 @@ class TwinPredictions:
         return (self.seconds["twin"] + self.seconds[mode]) / max(len(self.twins), 1)
 
 
-def mesh_config(cfg: BenchmarkConfig):
-    """The mesh-mode solver settings of a run."""
-    from meshtwin.propagation.sionna_mesh import MeshConfig
+def mesh_sim_config(cfg: BenchmarkConfig):
+    """A run's mesh-mode settings (:class:`~meshtwin.propagation.sionna_mesh.MeshSimConfig`)."""
+    from meshtwin.propagation.sionna_mesh import MeshSimConfig
 
-    return MeshConfig(max_depth=cfg.mesh_max_depth, samples_per_src=cfg.mesh_samples_per_src)
+    return MeshSimConfig.of(max_depth=cfg.mesh_max_depth, samples_per_src=cfg.mesh_samples_per_src)
 
 
 def _ranks_of_profile(profile: NDArray, l2, l1) -> tuple[NDArray, NDArray]:
@@ -96,7 +96,7 @@ def simulate_twins(
     from meshtwin.workflows import twin_for_sample
 
     l2, l1 = data.l2, data.l1
-    sim_cfg = mesh_config(cfg)
+    sim_cfg = mesh_sim_config(cfg) if use_mesh else None
     twins, point, mesh, rank2, rank1 = {}, {}, {}, {}, {}
     flags = {"ue_inside_mesh": 0, "no_paths": 0}
     seconds = {"twin": 0.0, "point": 0.0, "mesh": 0.0}

@@ -129,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
     """Perceive, build and save the twin; print its summary and the time per stage."""
     import time
 
-    from meshtwin.reconstruct.meshing import MeshConfig
+    from meshtwin.reconstruct.meshing import MeshingConfig
     from meshtwin.workflows import BuildError, build_and_save, perceive
 
     t0 = time.perf_counter()
@@ -145,7 +145,7 @@ def run(args: argparse.Namespace) -> int:
             seed=args.seed,
             models=_models(args),
         )
-        config = MeshConfig(
+        config = MeshingConfig(
             method=args.mesh_method, solid=args.solid, triangle_budget=args.triangle_budget
         )
         built = build_and_save(inputs, args.out, config)

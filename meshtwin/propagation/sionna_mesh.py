@@ -12,6 +12,7 @@ position.
 from __future__ import annotations
 
 import dataclasses
+from types import MappingProxyType
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -21,33 +22,59 @@ from meshtwin.beams.codebook import Codebook
 from meshtwin.geometry import point_in_mesh
 from meshtwin.propagation.base import SimulationResult, profile_from_paths
 
-__all__ = ["MeshConfig", "MeshSimulator", "UEInsideMeshError"]
+__all__ = ["MESH_TRACE_DEFAULTS", "MeshSimConfig", "MeshSimulator", "UEInsideMeshError"]
 
 
 class UEInsideMeshError(ValueError):
     """The UE antenna lies inside a closed mesh of the twin (no path could leave it)."""
 
 
+#: The mesh mode's path-solver settings that differ from :class:`meshtwin._rt.TraceConfig`'s
+#: defaults (fewer bounces and rays per UE).
+MESH_TRACE_DEFAULTS = MappingProxyType({"max_depth": 2, "samples_per_src": 200_000})
+
+
+def _default_trace() -> _rt.TraceConfig:
+    return _rt.TraceConfig(**MESH_TRACE_DEFAULTS)
+
+
 @dataclasses.dataclass(frozen=True)
-class MeshConfig:
-    """Propagation mechanisms of the mesh mode.
+class MeshSimConfig:
+    """Settings of the mesh-mode simulator.
+
+    Build one with :meth:`of` (the mesh mode's defaults, some fields overridden) or from a whole
+    :class:`meshtwin._rt.TraceConfig`. Note that ``MeshSimConfig(trace=TraceConfig(max_depth=1))``
+    takes TraceConfig's own defaults for the other fields (300 000 rays), not the mesh mode's.
 
     Attributes
     ----------
-    max_depth : int
-        Interactions per path (default 2).
-    samples_per_src : int
-        Rays shot from the UE.
-    diffuse, diffraction, refraction : bool
-    seed : int
+    trace : meshtwin._rt.TraceConfig
+        Propagation mechanisms, interactions per path, rays shot from the UE and seed of the path
+        solver. Default: TraceConfig with :data:`MESH_TRACE_DEFAULTS` (2 interactions, 200 000
+        rays; line of sight, specular and diffuse reflection and diffraction on, refraction and
+        edge diffraction off; seed 1).
+
+    Examples
+    --------
+    >>> MeshSimConfig.of(max_depth=1, diffuse=False).trace.samples_per_src
+    200000
+    >>> MeshSimConfig() == MeshSimConfig.of()
+    True
     """
 
-    max_depth: int = 2
-    samples_per_src: int = 200_000
-    diffuse: bool = True
-    diffraction: bool = True
-    refraction: bool = False
-    seed: int = 1
+    trace: _rt.TraceConfig = dataclasses.field(default_factory=_default_trace)
+
+    @classmethod
+    def of(cls, **trace_fields) -> MeshSimConfig:
+        """The mesh mode's defaults with some :class:`meshtwin._rt.TraceConfig` fields replaced.
+
+        Parameters
+        ----------
+        **trace_fields
+            TraceConfig fields (``max_depth``, ``samples_per_src``, ``diffuse``, ``diffraction``,
+            ``refraction``, ``seed``, ...).
+        """
+        return cls(trace=_rt.TraceConfig(**{**MESH_TRACE_DEFAULTS, **trace_fields}))
 
 
 class MeshSimulator:
@@ -58,7 +85,7 @@ class MeshSimulator:
     twin : DigitalTwin
     l2, l1 : Codebook
         Codebooks with weights (beam powers |w^H h|^2).
-    config : MeshConfig
+    config : MeshSimConfig
     class_materials : dict of class -> RadioMaterialSpec, optional
         Per-class materials replacing the twin's (e.g. from material calibration).
     class_gain_db : dict of class -> float, optional
@@ -70,7 +97,7 @@ class MeshSimulator:
         twin,
         l2: Codebook,
         l1: Codebook,
-        config: MeshConfig | None = None,
+        config: MeshSimConfig | None = None,
         class_materials: dict | None = None,
         class_gain_db: dict | None = None,
     ):
@@ -78,7 +105,7 @@ class MeshSimulator:
             raise ValueError("the mesh mode needs codebooks with weights (not only patterns)")
         self.twin = twin
         self.l2, self.l1 = l2, l1
-        self.config = config or MeshConfig()
+        self.config = config or MeshSimConfig()
         self.objects = twin.radio_objects()
         self.rts = _rt.build_rt_scene(
             self.objects, num_antennas=l2.weights.shape[1], class_materials=class_materials
@@ -104,20 +131,8 @@ class MeshSimulator:
         """Trace UE -> BS for one UE position (ENU [m], default the twin's)."""
         ue = self.twin.ue_position_m if ue_position_m is None else np.asarray(ue_position_m, float)
         self.check_ue(ue)
-        c = self.config
         paths = _rt.trace(
-            self.rts,
-            ue,
-            self.twin.bs.position_m,
-            self.twin.bs.heading_deg,
-            _rt.TraceConfig(
-                max_depth=c.max_depth,
-                samples_per_src=c.samples_per_src,
-                diffuse=c.diffuse,
-                diffraction=c.diffraction,
-                refraction=c.refraction,
-                seed=c.seed,
-            ),
+            self.rts, ue, self.twin.bs.position_m, self.twin.bs.heading_deg, self.config.trace
         )
         names = [o.name for o in self.objects]
         first = (

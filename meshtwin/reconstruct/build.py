@@ -8,23 +8,27 @@ import dataclasses
 import time
 import warnings
 from types import MappingProxyType
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from meshtwin.camera import BSPose, Camera, in_image
 from meshtwin.constants import REFLECTANCE_BY_CLASS
-from meshtwin.geo import latlon_to_enu
+from meshtwin.gps import latlon_to_enu
 from meshtwin.materials import material_for_class
 from meshtwin.perception.base import PerceptionResult
 from meshtwin.reconstruct.meshing import (
     DEFAULT_SMOOTH_SIGMA_PX,
-    MeshConfig,
-    ObjectMesh,
+    MeshingConfig,
+    ReconstructedMesh,
     ground_plane,
     mesh_object,
 )
 from meshtwin.twin import DigitalTwin, PointReflector, TwinObject, TwinWarning
+
+if TYPE_CHECKING:
+    from meshtwin.data.site import Site
 
 __all__ = [
     "REFLECTOR_CLASS",
@@ -132,12 +136,10 @@ def identify_ue(
 
 def build_twin(
     perception: PerceptionResult,
-    camera: Camera,
-    bs: BSPose,
-    reference_latlon_deg: ArrayLike,
+    site: Site,
     ue_latlon_deg: ArrayLike,
-    ue_antenna_height_m: float,
-    mesh_config: MeshConfig | None = None,
+    *,
+    meshing: MeshingConfig | None = None,
     source: dict | None = None,
 ) -> DigitalTwin:
     """Build the digital twin of one image.
@@ -145,16 +147,15 @@ def build_twin(
     Parameters
     ----------
     perception : PerceptionResult
-    camera : Camera
-    bs : BSPose
-    reference_latlon_deg : array_like, shape (2,)
-        GPS of the world frame's origin (the ground below the BS) [deg].
+        Depth, instances and classes of the image; its shape (H, W) must be the site camera's.
+    site : meshtwin.data.site.Site
+        The BS site: its ``camera`` and ``bs`` poses, its GPS fix ``bs_latlon_deg`` (the world
+        frame's origin, the ground below the BS) [deg] and the UE's ``ue_antenna_height_m`` above
+        the ground [m].
     ue_latlon_deg : array_like, shape (2,)
-        UE GPS fix [deg].
-    ue_antenna_height_m : float
-        UE antenna height above the ground [m].
-    mesh_config : MeshConfig, optional
-        Meshing parameters (defaults of :class:`MeshConfig`).
+        UE GPS fix (latitude, longitude) [deg].
+    meshing : MeshingConfig, optional
+        Meshing parameters (defaults of :class:`MeshingConfig`).
     source : dict, optional
         Provenance recorded in the twin (dataset, sample index, perception backend).
 
@@ -164,8 +165,9 @@ def build_twin(
         Its ``info`` holds the time per stage [s], the objects skipped (too few pixels), and
         warnings (no instances; UE not seen).
     """
-    mesh_config = mesh_config or MeshConfig()
-    ref = np.asarray(reference_latlon_deg, dtype=np.float64)
+    meshing = meshing or MeshingConfig()
+    camera, bs = site.camera, site.bs
+    ref = np.asarray(site.bs_latlon_deg, dtype=np.float64)
     ue_ll = np.asarray(ue_latlon_deg, dtype=np.float64).reshape(-1)
     if ref.shape != (2,) or ue_ll.shape != (2,):
         raise ValueError("reference_latlon_deg and ue_latlon_deg must be (latitude, longitude)")
@@ -174,7 +176,7 @@ def build_twin(
     t0 = time.perf_counter()
     points = object_points(perception, camera)
     ue_xyz = latlon_to_enu(ue_ll[0], ue_ll[1], ref[0], ref[1])
-    ue_xyz = np.array([ue_xyz[0], ue_xyz[1], float(ue_antenna_height_m)])
+    ue_xyz = np.array([ue_xyz[0], ue_xyz[1], float(site.ue_antenna_height_m)])
     ue_id, ue_dist = identify_ue(points, ue_xyz, camera.pose.position_m)
     uv, front = camera.project(ue_xyz[None])
     in_view = bool(front[0] and in_image(uv, camera.intrinsics)[0])
@@ -191,19 +193,19 @@ def build_twin(
     t0 = time.perf_counter()
     objects, skipped = [], []
     rng = range_image(perception, camera)
-    if mesh_config.smooth_sigma_px is None:
+    if meshing.smooth_sigma_px is None:
         clean = perception.backend == "oracle" or perception.backend == "noisy:clean"
-        mesh_config = dataclasses.replace(
-            mesh_config, smooth_sigma_px=0.0 if clean else DEFAULT_SMOOTH_SIGMA_PX
+        meshing = dataclasses.replace(
+            meshing, smooth_sigma_px=0.0 if clean else DEFAULT_SMOOTH_SIGMA_PX
         )
     for inst in perception.instances:
         name = f"{inst.class_name}_{inst.instance_id}"
         pts = points[inst.instance_id]
         is_ue = inst.instance_id == ue_id
-        mesh: ObjectMesh | None = None
+        mesh: ReconstructedMesh | None = None
         if len(pts):
             mask = perception.instance_id == inst.instance_id
-            mesh = mesh_object(mask, rng, camera, inst.class_name, mesh_config, name)
+            mesh = mesh_object(mask, rng, camera, inst.class_name, meshing, name)
         if mesh is None:
             skipped.append(name)
         objects.append(
@@ -234,11 +236,11 @@ def build_twin(
         "skipped_meshes": skipped,
         "warnings": notes,
         "ue_match_distance_m": None if not np.isfinite(ue_dist) else ue_dist,
-        "mesh_config": dataclasses.asdict(mesh_config),
+        "mesh_config": dataclasses.asdict(meshing),
     }
     return DigitalTwin(
         objects=tuple(objects),
-        ground=ObjectMesh(gv, gf, "plane"),
+        ground=ReconstructedMesh(gv, gf, "plane"),
         camera=camera,
         bs=bs,
         reference_latlon_deg=ref,

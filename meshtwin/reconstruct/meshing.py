@@ -29,8 +29,8 @@ from meshtwin.reconstruct import _o3d
 
 __all__ = [
     "CLASS_THICKNESS_M",
-    "MeshConfig",
-    "ObjectMesh",
+    "MeshingConfig",
+    "ReconstructedMesh",
     "grid_triangulate",
     "ground_plane",
     "mesh_object",
@@ -70,7 +70,7 @@ CYLINDER_CLASSES = frozenset({"pole", "tree", "person"})
 
 
 @dataclasses.dataclass(frozen=True)
-class MeshConfig:
+class MeshingConfig:
     """Meshing parameters.
 
     Attributes
@@ -110,23 +110,27 @@ class MeshConfig:
 
     def __post_init__(self) -> None:
         if self.method not in ("grid", "box"):
-            raise ValueError(f"MeshConfig.method must be 'grid' or 'box', got {self.method!r}")
+            raise ValueError(f"MeshingConfig.method must be 'grid' or 'box', got {self.method!r}")
         if not self.rel_jump > 0:
-            raise ValueError("MeshConfig.rel_jump must be positive")
+            raise ValueError("MeshingConfig.rel_jump must be positive")
         if int(self.triangle_budget) < 4:
-            raise ValueError("MeshConfig.triangle_budget must be >= 4")
+            raise ValueError("MeshingConfig.triangle_budget must be >= 4")
 
 
 @dataclasses.dataclass(frozen=True)
-class ObjectMesh:
-    """A validated mesh and how it was made.
+class ReconstructedMesh:
+    """The geometry of one twin object (or of the twin's ground) and how it was made.
+
+    Only vertices, faces and the method: the object's name, class and material are on its
+    :class:`meshtwin.twin.TwinObject`; :meth:`meshtwin.twin.DigitalTwin.radio_objects` joins both
+    into :class:`meshtwin.geometry.SceneObject` s for the ray tracer.
 
     Attributes
     ----------
     vertices_m : ndarray, shape (n, 3) [m], ENU
     faces : ndarray, shape (m, 3), int
     method : str
-        ``"grid"``, ``"grid+solid"``, ``"cylinder"`` or ``"box"``.
+        ``"grid"``, ``"grid+solid"``, ``"cylinder"`` or ``"box"`` (``"plane"`` for the ground).
     """
 
     vertices_m: NDArray
@@ -350,9 +354,9 @@ def mesh_object(
     range_m: NDArray,
     camera: Camera,
     class_name: str,
-    config: MeshConfig,
+    config: MeshingConfig,
     name: str,
-) -> ObjectMesh | None:
+) -> ReconstructedMesh | None:
     """Mesh one object from its mask and the (range) depth image.
 
     Parameters
@@ -363,13 +367,13 @@ def mesh_object(
         Range depth [m]; non-finite or non-positive where unknown.
     camera : Camera
     class_name : str
-    config : MeshConfig
+    config : MeshingConfig
     name : str
         For error messages.
 
     Returns
     -------
-    ObjectMesh or None
+    ReconstructedMesh or None
         None when the object has too few pixels with depth (the caller counts it as skipped).
     """
     good = mask & np.isfinite(range_m) & (range_m > 0)
@@ -387,10 +391,10 @@ def mesh_object(
     widths = sub.sum(axis=1)
     thin = float(np.median(widths[widths > 0])) < config.thin_width_px
     if config.method == "box":
-        return ObjectMesh(*validate_mesh(*upright_box(obj_points), name), "box")
+        return ReconstructedMesh(*validate_mesh(*upright_box(obj_points), name), "box")
     if class_name == "pole" or (thin and class_name in CYLINDER_CLASSES):
         v, f = prior_cylinder(obj_points, sub, rng, camera)
-        return ObjectMesh(*validate_mesh(v, f, name), "cylinder")
+        return ReconstructedMesh(*validate_mesh(v, f, name), "cylinder")
 
     budget = min(
         CLASS_TRIANGLE_BUDGET.get(class_name, config.triangle_budget), config.triangle_budget
@@ -417,7 +421,7 @@ def mesh_object(
             pts2, used, np.nan_to_num(smooth), eye, jump, config.min_component_share
         )
     if len(f) < 2:
-        return ObjectMesh(*validate_mesh(*upright_box(obj_points), name), "box")
+        return ReconstructedMesh(*validate_mesh(*upright_box(obj_points), name), "box")
     v, f = _o3d.decimate(v, f, budget)
     method = "grid"
     if config.solid:
@@ -427,6 +431,6 @@ def mesh_object(
         except ValueError:
             method = "grid"
     try:
-        return ObjectMesh(*validate_mesh(v, f, name), method)
+        return ReconstructedMesh(*validate_mesh(v, f, name), method)
     except ValueError:
-        return ObjectMesh(*validate_mesh(*upright_box(obj_points), name), "box")
+        return ReconstructedMesh(*validate_mesh(*upright_box(obj_points), name), "box")

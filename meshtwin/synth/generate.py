@@ -32,7 +32,7 @@ from meshtwin import _rt
 from meshtwin.classes import CLASS_COLOURS, CLASS_IDS, CLASSES
 from meshtwin.data.site import Site
 from meshtwin.data.writer import DeepSenseWriter
-from meshtwin.geo import enu_to_latlon
+from meshtwin.gps import enu_to_latlon
 from meshtwin.synth.render import RenderOutput, SurfaceTable, render_sample
 from meshtwin.synth.scenario import Scenario
 from meshtwin.synth.traffic import dynamic_pool, pass_plans, placed_objects, placements

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from meshtwin import geometry as geo3
-from meshtwin.geometry import MeshObject
+from meshtwin.geometry import SceneObject
 from meshtwin.synth.scenario import Scenario
 from meshtwin.synth.world import StaticWorld, site_to_world
 
@@ -221,7 +221,7 @@ def placements(
 
 
 def placed_objects(pool, placement: tuple[Placement, ...], heading_deg: float, first_instance: int):
-    """The active pool objects as world-frame :class:`MeshObject` s (for the object list and
+    """The active pool objects as world-frame :class:`SceneObject` s (for the object list and
     renders). Instance ids are ``first_instance + position in the pool``."""
     out = []
     for k, (p, pl) in enumerate(zip(pool, placement, strict=True)):
@@ -229,7 +229,7 @@ def placed_objects(pool, placement: tuple[Placement, ...], heading_deg: float, f
             continue
         v = site_to_world(p.vertices_site_m, heading_deg) + pl.base_centre_m
         out.append(
-            MeshObject(
+            SceneObject(
                 p.name,
                 v,
                 p.faces,

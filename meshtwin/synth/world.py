@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from meshtwin import geometry as geo3
 from meshtwin.camera import rotation_bs_to_world
-from meshtwin.geometry import MeshObject
+from meshtwin.geometry import SceneObject
 from meshtwin.materials import ITU_MATERIAL_MAP
 from meshtwin.synth.scenario import ProceduralWorld, Scenario, ScenarioError, XMLWorld
 
@@ -29,7 +29,7 @@ class StaticWorld:
 
     Attributes
     ----------
-    objects : tuple of MeshObject
+    objects : tuple of SceneObject
         In the world ENU frame.
     lanes_m : ndarray, shape (num_lanes,)
         Lane centres: distance along the boresight (site x) [m], nearest first.
@@ -45,7 +45,7 @@ class StaticWorld:
         BS heading that relates the site frame to ENU.
     """
 
-    objects: tuple[MeshObject, ...]
+    objects: tuple[SceneObject, ...]
     lanes_m: NDArray
     lane_directions: NDArray
     street_length_m: float
@@ -64,7 +64,7 @@ class _Builder:
 
     def __init__(self, heading_deg: float):
         self.heading_deg = heading_deg
-        self.objects: list[MeshObject] = []
+        self.objects: list[SceneObject] = []
         self.next_instance = 1
 
     def new_instance(self) -> int:
@@ -75,7 +75,7 @@ class _Builder:
         v, f = mesh
         inst = self.new_instance() if instance is None else instance
         self.objects.append(
-            MeshObject(name, site_to_world(v, self.heading_deg), f, class_name, material, inst)
+            SceneObject(name, site_to_world(v, self.heading_deg), f, class_name, material, inst)
         )
         return inst
 
@@ -241,7 +241,7 @@ def xml_world(spec: XMLWorld, heading_deg: float, scenario_dir: Path) -> StaticW
                 f"cannot use at 60 GHz; map it in world.material_map to one of "
                 f"{', '.join(sorted(set(ITU_MATERIAL_MAP.values())))}"
             )
-        objects.append(MeshObject(name, vertices - offset, faces, cls, mat, k + 1))
+        objects.append(SceneObject(name, vertices - offset, faces, cls, mat, k + 1))
     lanes = np.asarray(spec.lanes_m, dtype=np.float64)
     return StaticWorld(
         objects=tuple(objects),

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from meshtwin.adapt.linear import CalibrationError, LinearAdaptation, fit_linear, normalise_profiles
+from meshtwin.adapt.linear import CalibrationError, LinearAdaptation, fit_linear
+from meshtwin.beams.profile import unit_peak
 from meshtwin.propagation.point_reflector import angular_profile
 
 
@@ -12,7 +13,7 @@ def _profiles(n, seed):
     ue = rng.uniform([8, -25, -3], [30, 25, -2], (n, 3))
     refl = rng.uniform([5, -30, -4], [40, 30, 2], (n, 6, 3))
     gamma = rng.choice([0.3, 0.6, 1.0], (n, 6))
-    return normalise_profiles(angular_profile(ue, refl, gamma, squared=True))
+    return unit_peak(angular_profile(ue, refl, gamma, squared=True), fill=0.0)
 
 
 def _distortion():
@@ -30,7 +31,7 @@ def test_recovers_a_known_linear_distortion(method):
     d = _distortion()
     x, x_test = _profiles(400, 1), _profiles(100, 2)
     fit = fit_linear(x, x @ d.T, method, epochs=400)
-    want = normalise_profiles(x_test @ d.T)
+    want = unit_peak(x_test @ d.T, fill=0.0)
     err_fit = np.mean((fit.apply(x_test) - want) ** 2)
     err_identity = np.mean((x_test - want) ** 2)
     assert err_fit < 0.1 * err_identity  # held-out profiles, not the calibration set
@@ -103,7 +104,7 @@ def test_beam_fit_solves_its_normal_equations():
     b = _l2_patterns()
     b = b / b.max()
     x = _profiles(60, 3)
-    y = normalise_profiles(_profiles(60, 4) @ b.T)
+    y = unit_peak(_profiles(60, 4) @ b.T, fill=0.0)
     lam = 0.3
     m, c = _beam_ridge_solve(x, y, b, lam)
     w = c * m.T  # W = M^T in the objective ||x W b^T - y||^2 + l ||W - c I||^2

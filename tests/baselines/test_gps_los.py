@@ -6,7 +6,7 @@ import pytest
 from meshtwin.baselines.gps_los import gps_los_ranking, gps_los_scores, ue_azimuth_deg
 from meshtwin.beams import l1_codebook, l1_refinement, l2_codebook
 from meshtwin.camera import BSPose
-from meshtwin.geo import enu_to_latlon
+from meshtwin.gps import enu_to_latlon
 
 REF = (33.42031, -111.92911)
 L2 = l2_codebook()

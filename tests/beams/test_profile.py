@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from meshtwin.beams import l2_codebook, profile_to_beam_powers, reconstruct_profile
+from meshtwin.beams import l2_codebook, profile_to_beam_powers, reconstruct_profile, unit_peak
 
 CB = l2_codebook()
 B = CB.patterns
@@ -113,3 +113,32 @@ def test_bad_patterns_and_profiles():
         reconstruct_profile(np.ones((1, 64)), B, top_k=0)
     with pytest.raises(ValueError, match=r"\(num_samples, 180\)"):
         profile_to_beam_powers(np.ones((2, 179)), B)
+
+
+def _rows_with_edge_cases(rng):
+    x = rng.exponential(size=(40, 180))
+    x[3] = 0.0
+    x[4] = -0.0
+    x[5, 7] = np.nan
+    x[6] = np.nan
+    x[7] *= -1.0
+    return x
+
+
+def test_unit_peak_with_fill_is_bitwise_the_old_row_normalisation():
+    """The former ``adapt.linear.normalise_profiles``: rows without a positive peak become 0."""
+    x = _rows_with_edge_cases(np.random.default_rng(1))
+    peak = np.max(np.abs(x), axis=-1, keepdims=True)
+    old = np.divide(x, peak, out=np.zeros_like(x), where=peak > 0)
+    new = unit_peak(x, fill=0.0)
+    assert new.tobytes() == old.tobytes()
+
+
+def test_unit_peak_is_bitwise_the_old_plot_scaling():
+    """The former plot/compare helpers: ``p / peak if peak > 0 else p`` on one whole array."""
+    rng = np.random.default_rng(2)
+    for p in [*_rows_with_edge_cases(rng), rng.exponential(size=(3, 180))]:
+        peak = np.max(np.abs(p))
+        old = p / peak if peak > 0 else p
+        new = unit_peak(p, axis=None)
+        assert new.tobytes() == old.tobytes() and new is not p

@@ -7,7 +7,7 @@ from PIL import Image
 
 from meshtwin.cli import main
 from meshtwin.data.site import Site, save_site
-from meshtwin.geo import enu_to_latlon
+from meshtwin.gps import enu_to_latlon
 
 from .onnx_graphs import (
     constant_model,

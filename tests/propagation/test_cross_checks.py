@@ -5,7 +5,7 @@ import pytest
 
 from meshtwin.beams import element_gain, l1_codebook, l2_codebook
 from meshtwin.propagation.point_reflector import simulate_point
-from meshtwin.propagation.sionna_mesh import MeshConfig, MeshSimulator, UEInsideMeshError
+from meshtwin.propagation.sionna_mesh import MeshSimConfig, MeshSimulator, UEInsideMeshError
 
 L2, L1 = l2_codebook(), l1_codebook()
 
@@ -39,7 +39,9 @@ def _plate_twin(make_twin, ue):
 def test_one_flat_reflector_both_modes_agree(make_twin):
     twin = _plate_twin(make_twin, [0.0, 20.0, 5.0])
     point = simulate_point(twin, L2.patterns, L1.patterns)
-    mesh = MeshSimulator(twin, L2, L1, MeshConfig(max_depth=1, diffuse=False, diffraction=False))
+    mesh = MeshSimulator(
+        twin, L2, L1, MeshSimConfig.of(max_depth=1, diffuse=False, diffraction=False)
+    )
     res = mesh.simulate()
     # the ground, 1 km below, still gives a -158 dB bounce: leave it out
     kinds = np.where(np.array(res.path_object) == "ground", "far-ground", np.array(res.path_kind))
@@ -62,7 +64,7 @@ def test_one_flat_reflector_both_modes_agree(make_twin):
 def test_ue_inside_a_mesh_is_refused(make_twin):
     twin = _plate_twin(make_twin, [8.02, 10.0, 3.0])  # inside the plate
     with pytest.raises(UEInsideMeshError, match="inside the mesh of 'car_7'"):
-        MeshSimulator(twin, L2, L1, MeshConfig(max_depth=1)).simulate()
+        MeshSimulator(twin, L2, L1, MeshSimConfig.of(max_depth=1)).simulate()
 
 
 def test_mesh_mode_reproduces_the_true_best_beam(tiny_ds, make_twin):
@@ -70,7 +72,10 @@ def test_mesh_mode_reproduces_the_true_best_beam(tiny_ds, make_twin):
     for row in range(len(tiny_ds)):
         twin = make_twin(sample=row, ue_antenna_height_m=1.6)
         res = MeshSimulator(
-            twin, tiny_ds.site.l2, tiny_ds.site.l1, MeshConfig(max_depth=2, samples_per_src=20000)
+            twin,
+            tiny_ds.site.l2,
+            tiny_ds.site.l1,
+            MeshSimConfig.of(max_depth=2, samples_per_src=20000),
         ).simulate()
         agree.append(abs(int(np.argmax(res.l2_powers)) - int(tiny_ds.beam[row])) <= 1)
     assert np.mean(agree) >= 2 / 3

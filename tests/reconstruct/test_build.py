@@ -1,17 +1,18 @@
 """Twin creation on synthetic samples (oracle perception) and on hand-made cases."""
 
+import dataclasses
 import json
 import warnings
 
 import numpy as np
 import pytest
 
-from meshtwin.camera import BSPose, Camera, CameraIntrinsics
 from meshtwin.constants import REFLECTANCE_BY_CLASS
-from meshtwin.geo import enu_to_latlon
+from meshtwin.data.site import Site
+from meshtwin.gps import enu_to_latlon
 from meshtwin.perception.base import Instance, PerceptionResult
 from meshtwin.reconstruct.build import build_twin, identify_ue, point_reflector
-from meshtwin.reconstruct.meshing import MeshConfig
+from meshtwin.reconstruct.meshing import MeshingConfig
 from meshtwin.twin import TwinWarning
 
 
@@ -84,10 +85,22 @@ def test_ue_is_flagged_and_not_a_reflector(tiny_ds, make_twin):
 
 
 def _hand_made():
-    """A 40x20 camera looking north at two flat patches: a car and a tree at known depths."""
-    k = CameraIntrinsics.from_fov(40, 20, 90.0)
-    bs = BSPose([0.0, 0.0, 3.0], heading_deg=0.0)
-    cam = Camera.on_bs(bs, k)
+    """A 40x20 camera looking north at two flat patches: a car and a tree at known depths.
+
+    Returns (perception, camera, BS, site): the site holds that camera and BS, its GPS fix at
+    (33.4, -111.9) deg and the UE antenna 1.6 m above the ground."""
+    site = Site(
+        "hand-made",
+        33.4,
+        -111.9,
+        bs_height_m=3.0,
+        bs_heading_deg=0.0,
+        image_width_px=40,
+        image_height_px=20,
+        hfov_deg=90.0,
+        ue_antenna_height_m=1.6,
+    )
+    cam, bs = site.camera, site.bs
     depth = np.full((20, 40), np.inf, dtype=np.float32)
     inst = np.zeros((20, 40), dtype=np.int32)
     depth[8:14, 5:12], inst[8:14, 5:12] = 10.0, 1
@@ -98,11 +111,11 @@ def _hand_made():
         inst,
         (Instance(1, "car", 0.9, (5, 8, 12, 14)), Instance(2, "tree", 0.8, (25, 4, 33, 12))),
     )
-    return per, cam, bs
+    return per, cam, bs, site
 
 
 def test_point_reflectors_follow_the_paper():
-    per, cam, bs = _hand_made()
+    per, cam, bs, _ = _hand_made()
     pts = cam.depth_to_world(per.depth_m)
     for k, cls in ((1, "car"), (2, "tree")):
         p = pts[per.instance_id == k]
@@ -118,7 +131,7 @@ def test_point_reflectors_follow_the_paper():
 
 
 def test_ue_identification_and_gps_outside_the_view(make_twin):
-    per, cam, bs = _hand_made()
+    per, cam, _, site = _hand_made()
     pts = {1: cam.depth_to_world(per.depth_m)[per.instance_id == 1]}
     car_xy = pts[1][:, :2].mean(axis=0)
     assert identify_ue(pts, car_xy)[0] == 1
@@ -134,16 +147,9 @@ def test_ue_identification_and_gps_outside_the_view(make_twin):
     assert identify_ue(pts, fix + 2.9 * ahead, None)[0] == 1
     pts_far = {1: pts[1] - 4.0 * ahead}  # move the patch 4 m towards the camera
     assert identify_ue(pts_far, fix - 1.0 * ahead, eye)[0] is None
-    ref = (33.4, -111.9)
-    behind = enu_to_latlon(np.array([0.0, -15.0]), *ref)  # south of a north-facing camera
+    behind = enu_to_latlon(np.array([0.0, -15.0]), *site.bs_latlon_deg)  # south of the camera
     twin, msg = _build_with_warnings(
-        make_twin,
-        perception=per,
-        camera=cam,
-        bs=bs,
-        reference_latlon_deg=ref,
-        ue_latlon_deg=[behind[0], behind[1]],
-        ue_antenna_height_m=1.6,
+        make_twin, perception=per, site=site, ue_latlon_deg=[behind[0], behind[1]]
     )
     assert "outside the camera's view" in msg
     assert not twin.ue_seen and twin.ue_object_id is None
@@ -151,21 +157,21 @@ def test_ue_identification_and_gps_outside_the_view(make_twin):
 
 
 def test_no_instances_gives_a_ground_only_twin(make_twin):
-    per, cam, bs = _hand_made()
+    per, _, _, site = _hand_made()
     empty = PerceptionResult(per.depth_m, np.zeros_like(per.instance_id), ())
-    twin, msg = _build_with_warnings(make_twin, perception=empty, camera=cam, bs=bs)
+    twin, msg = _build_with_warnings(make_twin, perception=empty, site=site)
     assert "only the ground" in msg
     assert twin.objects == () and len(twin.radio_objects()) == 1
     assert twin.radio_objects()[0].name == "ground"
 
 
 def test_masks_too_small_to_mesh_are_skipped_and_counted(make_twin):
-    per, cam, bs = _hand_made()
+    per, _, _, site = _hand_made()
     inst = per.instance_id.copy()
     inst[inst == 1] = 0
     inst[8, 5] = 1  # a single pixel left of the car
     tiny = PerceptionResult(per.depth_m, inst, per.instances)
-    twin, msg = _build_with_warnings(make_twin, perception=tiny, camera=cam, bs=bs)
+    twin, msg = _build_with_warnings(make_twin, perception=tiny, site=site)
     assert "1 object(s) too small to mesh: car_1" in msg
     assert twin.summary()["skipped_meshes"] == 1
     assert next(o for o in twin.objects if o.object_id == 1).mesh is None
@@ -173,17 +179,17 @@ def test_masks_too_small_to_mesh_are_skipped_and_counted(make_twin):
 
 
 def test_wrongly_sized_perception_is_rejected():
-    per, cam, bs = _hand_made()
-    small = Camera(CameraIntrinsics.from_fov(20, 10, 90.0), cam.pose)
+    per, _, _, site = _hand_made()
+    small = dataclasses.replace(site, image_width_px=20, image_height_px=10)
     with pytest.raises(ValueError, match="40x20 px but the camera is 20x10 px"):
-        build_twin(per, small, bs, (33.4, -111.9), (33.4001, -111.9), 1.6)
+        build_twin(per, small, (33.4001, -111.9))
 
 
-@pytest.mark.parametrize("config", [MeshConfig(solid=True), MeshConfig(method="box")])
+@pytest.mark.parametrize("config", [MeshingConfig(solid=True), MeshingConfig(method="box")])
 def test_solids_and_boxes_are_closed(make_twin, config):
     import trimesh
 
-    twin = make_twin(sample=1, mesh_config=config)
+    twin = make_twin(sample=1, meshing=config)
     methods = {o.mesh.method for o in twin.objects if o.mesh is not None}
     assert methods <= {"grid+solid", "cylinder", "box", "grid"}
     closed = 0

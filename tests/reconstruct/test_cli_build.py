@@ -76,9 +76,7 @@ def _centroid_error(ds, row, preset, seed):
     per = noisy_perception(ds.sidecar_paths[row], preset, seed, (135, 240))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", TwinWarning)
-        twin = build_twin(
-            per, ds.site.camera, ds.site.bs, ds.site.bs_latlon_deg, ds.ue_latlon_deg[row, 0], 1.6
-        )
+        twin = build_twin(per, ds.site, ds.ue_latlon_deg[row, 0])
     clean = {o["instance_id"]: o for o in truth["objects"]}
     errors = []
     for o in twin.objects:

@@ -8,7 +8,7 @@ import pytest
 from meshtwin.beams import l2_codebook, steering_vector
 from meshtwin.camera import BSPose
 from meshtwin.data import read_scenario
-from meshtwin.geo import latlon_to_enu
+from meshtwin.gps import latlon_to_enu
 from meshtwin.synth import generate as gen
 from meshtwin.synth.scenario import load_scenario, scenario_from_dict
 

@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from meshtwin.constants import WGS84_A_M
-from meshtwin.geo import ecef_to_geodetic, enu_to_latlon, geodetic_to_ecef, latlon_to_enu
+from meshtwin.gps import ecef_to_geodetic, enu_to_latlon, geodetic_to_ecef, latlon_to_enu
 
 REF = (33.42031, -111.92911)  # near DeepSense scenario 31's BS
 

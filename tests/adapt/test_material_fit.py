@@ -2,10 +2,10 @@
 
 import dataclasses
 
-from meshtwin.adapt.materials import CalibrationSample, fit_materials
+from meshtwin.adapt.material_fit import CalibrationSample, fit_materials
 from meshtwin.beams import l1_codebook, l2_codebook
 from meshtwin.materials import MATERIALS
-from meshtwin.propagation.sionna_mesh import MeshConfig, MeshSimulator
+from meshtwin.propagation.sionna_mesh import MeshSimConfig, MeshSimulator
 
 
 def _wall_twin(make_twin, material, ue):
@@ -31,7 +31,7 @@ def _wall_twin(make_twin, material, ue):
 def test_wrong_permittivity_moves_toward_the_truth(make_twin):
     l2, l1 = l2_codebook(), l1_codebook()
     ues = [[-6.0, 12.0, 1.6], [0.0, 12.0, 1.6], [6.0, 12.0, 1.6]]
-    cfg = MeshConfig(max_depth=1, diffuse=False, diffraction=False)
+    cfg = MeshSimConfig.of(max_depth=1, diffuse=False, diffraction=False)
     measured = [
         MeshSimulator(_wall_twin(make_twin, "concrete", u), l2, l1, cfg).simulate().l2_powers
         for u in ues
