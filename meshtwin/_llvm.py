@@ -26,7 +26,7 @@ from pathlib import Path
 ENV_VAR = "DRJIT_LIBLLVM_PATH"
 
 #: Oldest LLVM major version accepted. Dr.Jit 1.5 aborts on 15 and 16; 19 and 22 were seen to work
-#: (shared/notes/sionna-rt-2.2-on-cpu.md); 17 and 18 are untested and therefore not accepted.
+#: (docs/notes/sionna-rt-2.2-on-cpu.md); 17 and 18 are untested and therefore not accepted.
 MIN_LLVM_VERSION = 19
 
 #: Debian/Ubuntu package that provides a usable libLLVM on the machines this project targets.

@@ -2,10 +2,10 @@
 
 Sources are abbreviated as follows:
 
-* [paper]  "Vision-Assisted Digital Twin Creation for mmWave Beam Management" (``shared/paper``),
+* [paper]  "Vision-Assisted Digital Twin Creation for mmWave Beam Management",
   Sections II-III.
 * [DS6G]   DeepSense 6G scenarios 31-34 and the 2022 multi-modal beam prediction challenge
-  (``shared/notes/deepsense6g-format.md``).
+  (``docs/notes/deepsense6g-format.md``).
 * [NIMA]   NIMA TR8350.2, "World Geodetic System 1984", 3rd ed. (2000), Table 3.1.
 * [38.901] 3GPP TR 38.901 V17.0.0, Table 7.3-1 (antenna element radiation pattern).
 * [DSM]    DeepSense 6G testbed codebook measurements (anechoic chamber, 60 GHz, 64 beams);

@@ -2,7 +2,7 @@
 
 Each material is a frequency-independent set of parameters evaluated at the 60 GHz carrier, so
 that Sionna RT never has to evaluate an ITU material outside its validity range (ITU brick and
-marble raise at 60 GHz; see ``shared/notes/sionna-rt-2.2-on-cpu.md`` §2).
+marble raise at 60 GHz; see ``docs/notes/sionna-rt-2.2-on-cpu.md`` §2).
 
 Sources:
 

@@ -15,7 +15,7 @@ def test_every_class_has_a_material_and_a_colour():
 
 
 def test_itu_values_at_60ghz_match_sionna():
-    # Sionna RT 2.2's ITU materials at 60 GHz (shared/notes/sionna-rt-2.2-on-cpu.md §2)
+    # Sionna RT 2.2's ITU materials at 60 GHz (docs/notes/sionna-rt-2.2-on-cpu.md §2)
     for name, eps, sigma in [
         ("concrete", 5.24, 1.14),
         ("glass", 6.31, 0.867),

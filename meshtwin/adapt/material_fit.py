@@ -11,7 +11,7 @@ twin's path gains and the measured mW differ by the unknown transmit power and c
 
 Parameters are optimised with Adam in unconstrained form (eps_r = 1 + exp(u), sigma = exp(v),
 S = sigmoid(w), gain in dB) through ``PathSolver`` with ``loop_mode = "evaluated"`` (see
-``shared/notes/sionna-rt-2.2-on-cpu.md`` §6). Every Dr.Jit / Mitsuba object stays inside this
+``docs/notes/sionna-rt-2.2-on-cpu.md`` §6). Every Dr.Jit / Mitsuba object stays inside this
 module; results are NumPy.
 """
 

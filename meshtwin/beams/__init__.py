@@ -11,13 +11,16 @@ from meshtwin.beams.codebook import (
     pattern_at,
     save_patterns,
 )
+from meshtwin.beams.hardware import deepsense_l2_codebook, fit_weights
 from meshtwin.beams.profile import profile_to_beam_powers, reconstruct_profile, unit_peak
 
 __all__ = [
     "Codebook",
     "angle_grid_deg",
     "array_patterns",
+    "deepsense_l2_codebook",
     "element_gain",
+    "fit_weights",
     "l1_codebook",
     "l1_refinement",
     "l2_codebook",

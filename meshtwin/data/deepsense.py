@@ -1,6 +1,6 @@
 """Reader of DeepSense 6G data: scenario folders and the 2022 challenge CSVs.
 
-Two layouts (``shared/notes/deepsense6g-format.md``, sections 1a and 1b):
+Two layouts (``docs/notes/deepsense6g-format.md``, sections 1a and 1b):
 
 * **Scenario folder** (:func:`read_scenario`): ``scenarioNN/<one>.csv`` (``scenario31_dev.csv``,
   ``scenario34.csv``, ...) with the columns ``index, unit1_rgb, unit1_pwr_60ghz, unit1_loc,

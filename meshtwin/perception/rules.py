@@ -9,7 +9,7 @@ picks):
    classes with :data:`SEMANTIC_TO_MESHTWIN`, and each class's pixels are split into instances at
    depth discontinuities (:func:`semantic_instances`).
 2. **Geometric rules** on the metric depth and the known ground plane, when no semantic model is
-   given (``shared/notes/perception-and-meshing.md`` §4.4):
+   given (``docs/notes/perception-and-meshing.md`` §4.4):
 
    * *object pixels* (:func:`object_mask`): finite depth closer than :data:`MAX_OBJECT_RANGE_M`
      and in front of the ground plane by more than :data:`GROUND_TOLERANCE` (4 %) of the

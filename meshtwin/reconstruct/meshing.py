@@ -1,7 +1,7 @@
 """Per-object meshes from a depth map: grid triangulation, robust smoothing, decimation, solids,
 class-prior primitives and the ground plane.
 
-The default (``"grid"``) follows the measurements in ``shared/notes/perception-and-meshing.md``
+The default (``"grid"``) follows the measurements in ``docs/notes/perception-and-meshing.md``
 §1: depth-grid triangulation of the object's pixels with a relative depth-jump filter and
 small-component removal; the pixels that survive are smoothed (3x3 median, then a normalised
 Gaussian on log-range restricted to them, so flying pixels never smear into the surface) and

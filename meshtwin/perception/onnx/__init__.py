@@ -1,6 +1,6 @@
 """The ``onnx`` perception backend: user-supplied ONNX models, no weights ship with meshtwin.
 
-Models and their conventions (``shared/notes/perception-and-meshing.md`` §2 and §4), one module
+Models and their conventions (``docs/notes/perception-and-meshing.md`` §2 and §4), one module
 per model kind:
 
 * :class:`DepthModel` (:mod:`.depth`) - monocular depth. ``kind="relative"``: affine-invariant

@@ -3,7 +3,7 @@
 ``kind="relative"``: affine-invariant inverse depth (Depth Anything V2), made metric with the known
 ground plane (:func:`fit_disparity_to_ground`); ``kind="metric"``: metric z-depth in metres
 (PixelFormer-like), optionally rescaled to the ground plane (``ground_scale=True``,
-:func:`fit_ground_scale`). Notes: ``shared/notes/perception-and-meshing.md`` §4.3.
+:func:`fit_ground_scale`). Notes: ``docs/notes/perception-and-meshing.md`` §4.3.
 """
 
 from __future__ import annotations
