@@ -87,7 +87,10 @@ class BenchmarkConfig:
     scenarios : tuple of str
         Scenario files; exactly one should be unseen.
     samples_per_scenario : int or None
-        Samples generated per scenario (None: the scenario's own ``num_samples``).
+        Samples per scenario before thinning (None: the scenario's own ``num_samples``).
+    stride : int
+        Keep every ``stride``-th of those samples (1: all): fewer samples that still cover every
+        pass of the scenario (each sample is the one the full scenario would have).
     image_size : (width, height) or None
         Image size override [px].
     ground_truth_samples_per_src, ground_truth_max_depth : int or None
@@ -123,6 +126,7 @@ class BenchmarkConfig:
 
     scenarios: tuple[str, ...]
     samples_per_scenario: int | None = None
+    stride: int = 1
     image_size: tuple[int, int] | None = None
     ground_truth_samples_per_src: int | None = None
     ground_truth_max_depth: int | None = None
@@ -162,12 +166,17 @@ def scenario_files(scenario_set: str = "default") -> tuple[str, ...]:
     return files
 
 
-def demo_config() -> BenchmarkConfig:
-    """The small benchmark of ``meshtwin demo``: every method, all four scenarios at reduced
-    size (about 10-15 minutes on a 2-core CPU, data cached between runs)."""
+#: ``meshtwin demo`` keeps every DEMO_STRIDE-th sample of each scenario (100 of 600).
+DEMO_STRIDE = 6
+
+
+def demo_config(scenario_set: str = "default") -> BenchmarkConfig:
+    """The small benchmark of ``meshtwin demo``: every method, the four scenarios of a set
+    thinned to every :data:`DEMO_STRIDE`-th sample (every pass represented) at 320x180 (about
+    15 minutes on a 2-core CPU, data cached between runs)."""
     return BenchmarkConfig(
-        scenarios=scenario_files(),
-        samples_per_scenario=80,
+        scenarios=scenario_files(scenario_set),
+        stride=DEMO_STRIDE,
         image_size=(320, 180),
         calibration=40,
         seeds=2,
@@ -342,11 +351,12 @@ def prepare_data(
     for path in cfg.scenarios:
         s = _scenario_for_run(path, cfg)
         folder = Path(out) / "data" / s.name
+        thin = f" (every {cfg.stride}th of {s.num_samples})" if cfg.stride > 1 else ""
         log(
-            f"data: {s.name}: {s.num_samples} samples at {s.image.width_px}x{s.image.height_px}"
-            f" ({'seen' if s.seen else 'unseen'}) -> {folder}"
+            f"data: {s.name}: {len(range(0, s.num_samples, cfg.stride))} samples{thin} at "
+            f"{s.image.width_px}x{s.image.height_px} ({'seen' if s.seen else 'unseen'}) -> {folder}"
         )
-        summary = generate_scenario(s, folder, workers=cfg.workers)
+        summary = generate_scenario(s, folder, workers=cfg.workers, stride=cfg.stride)
         if summary["written"]:
             log(
                 f"data: {s.name}: generated {summary['written']} samples "

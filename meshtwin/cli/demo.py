@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from meshtwin.benchmark.protocol import DEMO_STRIDE, SCENARIO_SETS
 from meshtwin.cli._common import HelpFormatter, out_option, samples_option
 
 __all__ = ["add_parser", "run"]
@@ -25,8 +26,19 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         formatter_class=HelpFormatter,
         parents=[
             out_option("run folder (default runs/demo)", default="runs/demo"),
-            samples_option("samples per scenario (default 80)"),
+            samples_option(
+                "take the first N samples of each scenario instead of every "
+                f"{DEMO_STRIDE}th of its samples (the default)"
+            ),
         ],
+    )
+    p.add_argument(
+        "--set",
+        dest="scenario_set",
+        choices=list(SCENARIO_SETS),
+        default="default",
+        help="scenario set: default (scenes/, like the real DeepSense scenarios) or harsh "
+        "(scenes/harsh/, the first release's harder scenarios with the 3GPP codebook)",
     )
     p.set_defaults(func=run)
     return p
@@ -42,13 +54,14 @@ def run(args: argparse.Namespace) -> int:
 
     from meshtwin.benchmark import demo_config, run_benchmark
 
-    cfg = demo_config()
+    cfg = demo_config(args.scenario_set)
     if args.samples:
-        cfg = dataclasses.replace(cfg, samples_per_scenario=args.samples)
+        cfg = dataclasses.replace(cfg, samples_per_scenario=args.samples, stride=1)
+    size = f"the first {args.samples}" if args.samples else f"every {cfg.stride}th of the"
     t0 = time.perf_counter()
     print(
-        f"meshtwin demo: the benchmark at reduced size ({cfg.samples_per_scenario} samples per "
-        f"scenario at {cfg.image_size[0]}x{cfg.image_size[1]}, {cfg.seeds} seeds) -> {args.out}"
+        f"meshtwin demo: the benchmark at reduced size ({size} samples of each {args.scenario_set}"
+        f" scenario at {cfg.image_size[0]}x{cfg.image_size[1]}, {cfg.seeds} seeds) -> {args.out}"
     )
     run_benchmark(
         cfg,

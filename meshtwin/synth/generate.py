@@ -33,12 +33,14 @@ from meshtwin.classes import CLASS_COLOURS, CLASS_IDS, CLASSES
 from meshtwin.data.site import Site
 from meshtwin.data.writer import DeepSenseWriter
 from meshtwin.gps import enu_to_latlon
+from meshtwin.synth.measurement import KT_MW_PER_HZ, measure_beam_powers, wideband_channel
 from meshtwin.synth.render import RenderOutput, SurfaceTable, render_sample
 from meshtwin.synth.scenario import Scenario
 from meshtwin.synth.traffic import dynamic_pool, pass_plans, placed_objects, placements
 from meshtwin.synth.world import StaticWorld, build_static_world, site_to_world
 
 __all__ = [
+    "KT_MW_PER_HZ",
     "SampleResult",
     "generate_scenario",
     "line_of_sight_report",
@@ -47,9 +49,6 @@ __all__ = [
     "site_for",
     "wideband_channel",
 ]
-
-#: Boltzmann constant times the reference temperature 290 K, in mW/Hz (-174 dBm/Hz).
-KT_MW_PER_HZ = 1.380649e-23 * 290.0 * 1e3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -116,91 +115,6 @@ def site_for(scenario: Scenario) -> Site:
         ue_antenna_height_m=scenario.ue.antenna_height_m,
         l2_model=scenario.radio.codebook,
     )
-
-
-def wideband_channel(
-    coefficients: NDArray, delay_s: NDArray, bandwidth_hz: float, subcarriers: int
-) -> NDArray:
-    """Per-element channel at ``subcarriers`` frequencies spread evenly over the band.
-
-    h_n(f_m) = sum_p c_np exp(-j 2 pi f_m (tau_p - tau_min)), f_m = (m - (M - 1) / 2) B / M
-    (baseband offsets from the carrier, where the coefficients c_np already hold the carrier
-    phase). With M = 1 this is the narrowband channel sum_p c_np.
-
-    Parameters
-    ----------
-    coefficients : ndarray, shape (num_antennas, num_paths), complex
-        Per-element, per-path coefficients at the carrier.
-    delay_s : ndarray, shape (num_paths,)
-        Path delays [s].
-    bandwidth_hz : float
-        Measured bandwidth B [Hz].
-    subcarriers : int
-        Frequencies M >= 1.
-
-    Returns
-    -------
-    ndarray, shape (subcarriers, num_antennas), complex
-    """
-    m = int(subcarriers)
-    f_hz = (np.arange(m) - (m - 1) / 2.0) * (float(bandwidth_hz) / m)
-    tau = np.asarray(delay_s, dtype=np.float64)
-    rel = tau - tau.min() if tau.size else tau
-    phase = np.exp(-2j * np.pi * f_hz[:, None] * rel[None, :])  # (M, num_paths)
-    return phase @ np.asarray(coefficients).T
-
-
-def measure_beam_powers(
-    channel: NDArray,
-    weights: NDArray,
-    tx_power_dbm: float,
-    noise_power_mw: float,
-    phase_errors_rad: NDArray,
-    snapshots: int,
-    rng: np.random.Generator,
-) -> tuple[NDArray, NDArray]:
-    """The receiver's beam sweep: y_k = mean_{s, m} |w_k^H (sqrt(P_tx) g h_m + n_{s,m})|^2.
-
-    The power detector averages over the ``snapshots`` and, for a wideband channel, over its
-    frequencies m (each with the same per-element noise power, so the signal-to-noise ratio
-    does not depend on how finely the band is sampled).
-
-    Parameters
-    ----------
-    channel : ndarray, shape (num_antennas,) or (num_frequencies, num_antennas), complex
-        Per-element channel h (amplitude gain), narrowband or at several frequencies
-        (:func:`wideband_channel`).
-    weights : ndarray, shape (num_beams, num_antennas), complex
-        Combining weights w_k (their norm scales signal and noise alike).
-    tx_power_dbm : float
-        UE transmit power [dBm].
-    noise_power_mw : float
-        Thermal noise power per element [mW] (kTBF).
-    phase_errors_rad : ndarray, shape (num_antennas,)
-        Static per-element phase errors g = exp(j phi) [rad].
-    snapshots : int
-        Noisy snapshots averaged per beam.
-    rng : numpy Generator
-
-    Returns
-    -------
-    measured_mw, noiseless_mw : ndarray, shape (num_beams,)
-    """
-    h = np.asarray(channel)
-    signal = np.sqrt(10 ** (tx_power_dbm / 10)) * np.exp(1j * phase_errors_rad) * h
-    if h.ndim == 1:  # narrowband: one frequency
-        clean = weights.conj() @ signal  # (num_beams,)
-        shape = (weights.shape[0], int(snapshots), weights.shape[1])
-        noise = rng.normal(size=shape) + 1j * rng.normal(size=shape)
-        noise *= np.sqrt(noise_power_mw / 2)
-        noisy = clean[:, None] + np.einsum("kn,ksn->ks", weights.conj(), noise)
-        return np.mean(np.abs(noisy) ** 2, axis=1), np.abs(clean) ** 2
-    clean = signal @ weights.conj().T  # (num_frequencies, num_beams)
-    shape = (int(snapshots), h.shape[0], weights.shape[1])
-    noise = rng.normal(size=shape) + 1j * rng.normal(size=shape)
-    noise *= np.sqrt(noise_power_mw / 2)
-    noisy = clean[None] + noise @ weights.conj().T  # (snapshots, num_frequencies, num_beams)
-    return np.mean(np.abs(noisy) ** 2, axis=(0, 1)), np.mean(np.abs(clean) ** 2, axis=0)
 
 
 @dataclasses.dataclass
