@@ -17,6 +17,7 @@ import time
 from tqdm import tqdm
 
 from meshtwin.benchmark import BenchmarkConfig, method_names, run_benchmark, scenario_files
+from meshtwin.benchmark.protocol import SCENARIO_SETS
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -27,7 +28,17 @@ def _size(text: str) -> tuple[int, int]:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", default="runs/paper", help="run folder (data cached in OUT/data)")
-    p.add_argument("--scenarios", nargs="+", default=None, help="scenario files (default scenes/)")
+    p.add_argument(
+        "--set",
+        dest="scenario_set",
+        choices=list(SCENARIO_SETS),
+        default="default",
+        help="shipped scenario set (default: scenes/; harsh: scenes/harsh/)",
+    )
+    p.add_argument("--scenarios", nargs="+", default=None, help="scenario files (instead of --set)")
+    p.add_argument(
+        "--stride", type=int, default=1, help="keep every stride-th sample of each scenario (1)"
+    )
     p.add_argument(
         "--samples",
         type=int,
@@ -69,7 +80,8 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     w, h = a.e2e_image
     cfg = BenchmarkConfig(
-        scenarios=tuple(a.scenarios) if a.scenarios else scenario_files(),
+        scenarios=tuple(a.scenarios) if a.scenarios else scenario_files(a.scenario_set),
+        stride=a.stride,
         samples_per_scenario=a.samples,
         image_size=a.image,
         calibration=a.calibration,
