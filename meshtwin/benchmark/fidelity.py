@@ -1,0 +1,558 @@
+"""The fidelity ladder: how much of the gap between a twin's beam choice and the best possible
+one comes from the solver, from perception and from the rest, on the same samples of one
+synthetic dataset.
+
+Each *row* ranks the 64 L2 beams of every chosen sample; every row is scored against the
+dataset's measured (noisy) powers. The built-in rows, top (best information) to bottom:
+
+==============  =================================================================================
+``ceiling``     the noise-free true beam powers (``noiseless_powers_mw`` of the sidecar): what
+                any ranking can reach against the measurement noise
+``true_world``  the generator's TRUE scene (true meshes, materials, traffic) re-traced with the
+                mesh twin's solver settings (max depth, rays per source, diffuse, diffraction,
+                refraction): the cost of the solver settings alone, no reconstruction. Ray seeds
+                are the generator's per-sample seeds and the measurement model (codebook, phase
+                errors, subcarriers) is the scenario's, so with the generator's own settings this
+                row reproduces ``ceiling`` (up to the ray tracer's run-to-run jitter). Needs the
+                scenario file the data were generated from.
+``oracle``      the per-frame twin from oracle perception, simulated in mesh mode (Sionna RT),
+                ranked by its coherent beam powers |w_k^H h|^2
+``noisy_mild``  the same from the ``noisy`` perception at the ``mild`` preset
+``gps_los``     GPS-LoS, a reference that needs no twin
+==============  =================================================================================
+
+Mesh-mode fallback (as :mod:`meshtwin.benchmark.twins`): where the mesh mode cannot run (the UE
+antenna lies inside a mesh) or finds no path, the row ranks the beams by Eq. 2 of the twin's
+point-mode profile; the counts are in ``diagnostics[row]["fallbacks"]``.
+
+Conditions (``dba_by_condition``), all from the ground truth so that every row is split alike:
+
+* ``los`` / ``blocked``: the sidecar's ``los_blocked`` (no line-of-sight path reaches the BS);
+* ``in_view`` / ``out_of_view``: the UE's TRUE azimuth (sidecar ``ue_position_m`` in the BS frame)
+  within the camera's half horizontal field of view ``site.hfov_deg / 2`` (a geometric rule, not
+  the twin's ``ue_seen``, which depends on the perception; the oracle twin's ``ue_seen`` is
+  recorded per sample as ``oracle_ue_seen``);
+* ``beyond_coverage``: the true azimuth outside the regular L2 beams' steering span
+  ``site.l2_span_deg``.
+
+A condition without any sample scores ``None``. Adding a row is one :func:`register_row`::
+
+    @register_row("oracle+site", after="oracle")
+    def _oracle_site(ctx: FidelityContext, rows: NDArray) -> NDArray:
+        ...  # (len(rows), 64) beams, best first
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from meshtwin.benchmark.fidelity_inputs import (
+    CONDITIONS,
+    FidelityError,
+    choose_rows,
+    open_synthetic_dataset,
+    sample_conditions,
+    scenario_for_dataset,
+)
+from meshtwin.benchmark.fidelity_report import fidelity_markdown, write_fidelity
+
+__all__ = [
+    "CONDITIONS",
+    "FidelityContext",
+    "FidelityError",
+    "FidelitySettings",
+    "LadderRow",
+    "choose_rows",
+    "fidelity_markdown",
+    "get_row",
+    "ladder_context",
+    "open_synthetic_dataset",
+    "register_row",
+    "row_names",
+    "run_ladder",
+    "sample_conditions",
+    "scenario_for_dataset",
+    "score_ranking",
+    "true_world_powers",
+    "true_world_scenario",
+    "write_fidelity",
+]
+
+#: Largest difference [m] between the sidecar's UE position and object bounds and the re-traced
+#: ones for a scenario to count as the dataset's own (a pure function of scenario and index).
+POSITION_TOLERANCE_M = 1e-6
+
+
+@dataclasses.dataclass(frozen=True)
+class FidelitySettings:
+    """What the ladder evaluates and with which solver settings.
+
+    Attributes
+    ----------
+    samples : int
+        Samples N of the dataset evaluated by every row (1 .. dataset size).
+    max_depth : int
+        Mesh-mode interactions per path (the benchmark's ``mesh_max_depth``; also ``true_world``).
+    samples_per_src : int
+        Mesh-mode rays per source (the benchmark's ``mesh_samples_per_src``; also ``true_world``).
+    seed : int
+        Seed of the sample choice and base seed of the noisy perception.
+    noise : str
+        Noise preset of the ``noisy_mild`` row.
+    rows : tuple of str or None
+        Rows to evaluate, in ladder order; None: every registered row.
+    """
+
+    samples: int
+    max_depth: int = 2
+    samples_per_src: int = 50_000
+    seed: int = 0
+    noise: str = "mild"
+    rows: tuple[str, ...] | None = None
+
+    def __post_init__(self) -> None:
+        for key, lo, hi in (("max_depth", 0, 6), ("samples_per_src", 1, 10_000_000)):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
+                raise FidelityError(f"{key}: expected an integer in [{lo}, {hi}], got {v!r}")
+
+
+@dataclasses.dataclass(eq=False)
+class FidelityContext:
+    """What a row's function may use.
+
+    Attributes
+    ----------
+    ds : meshtwin.data.Dataset
+        The synthetic dataset (with its site).
+    scenario : Scenario or None
+        The scenario it was generated from, sized like the dataset (None without a scenario file).
+    settings : FidelitySettings
+    rows : ndarray of int, shape (N,)
+        The chosen dataset rows (0-based, sorted; :func:`choose_rows`).
+    sidecars : dict of int -> dict
+        ``sample.json`` of every chosen dataset row.
+    log : callable
+        Receives progress lines.
+    diagnostics : dict of str -> dict
+        Per row: ``fallbacks`` counts and ``seconds``; rows add their own keys with :meth:`count`.
+    notes : dict of int -> dict
+        Extra per-sample fields (dataset row -> {key: value}) copied into ``samples``.
+    current : str
+        Name of the row being evaluated.
+    """
+
+    ds: object
+    scenario: object
+    settings: FidelitySettings
+    rows: NDArray
+    sidecars: dict
+    log: Callable[[str], None] = print
+    diagnostics: dict = dataclasses.field(default_factory=dict)
+    notes: dict = dataclasses.field(default_factory=dict)
+    current: str = ""
+
+    def count(self, key: str) -> None:
+        """Add one to the current row's ``fallbacks[key]``."""
+        fb = self.diagnostics.setdefault(self.current, {}).setdefault("fallbacks", {})
+        fb[key] = fb.get(key, 0) + 1
+
+    def mesh_config(self):
+        """The mesh-mode solver settings (the benchmark's :func:`~meshtwin.benchmark.twins.
+        mesh_config` with this run's depth and rays)."""
+        from meshtwin.benchmark.protocol import BenchmarkConfig
+        from meshtwin.benchmark.twins import mesh_config
+
+        s = self.settings
+        cfg = BenchmarkConfig(
+            scenarios=(), mesh_max_depth=s.max_depth, mesh_samples_per_src=s.samples_per_src
+        )
+        return mesh_config(cfg)
+
+
+#: A row: ``fn(ctx, rows) -> ndarray of int, shape (len(rows), 64)``, beams best first.
+RowFunction = Callable[[FidelityContext, NDArray], NDArray]
+
+
+@dataclasses.dataclass(frozen=True)
+class LadderRow:
+    """A registered ladder row.
+
+    Attributes
+    ----------
+    name : str
+        Its key in ``fidelity.json``.
+    fn : callable
+        ``fn(ctx, rows) -> rankings`` (see :data:`RowFunction`).
+    needs_scenario : bool
+        Needs the scenario file (skipped, and recorded as skipped, without one).
+    """
+
+    name: str
+    fn: RowFunction
+    needs_scenario: bool = False
+
+
+_LADDER: list[LadderRow] = []
+
+
+def register_row(
+    name: str, *, needs_scenario: bool = False, after: str | None = None
+) -> Callable[[RowFunction], RowFunction]:
+    """Register ``fn(ctx, rows) -> rankings`` as ladder row ``name`` (a decorator).
+
+    Parameters
+    ----------
+    name : str
+    needs_scenario : bool
+        The row re-runs the generator (needs the scenario file).
+    after : str, optional
+        Insert the row right after this registered row (default: at the end of the ladder).
+    """
+
+    def deco(fn: RowFunction) -> RowFunction:
+        if any(r.name == name for r in _LADDER):
+            raise ValueError(f"ladder row {name!r} is registered twice")
+        pos = len(_LADDER)
+        if after is not None:
+            pos = [r.name for r in _LADDER].index(get_row(after).name) + 1
+        _LADDER.insert(pos, LadderRow(name, fn, needs_scenario))
+        return fn
+
+    return deco
+
+
+def row_names() -> tuple[str, ...]:
+    """Every registered row, in ladder order."""
+    return tuple(r.name for r in _LADDER)
+
+
+def get_row(name: str) -> LadderRow:
+    """The registered row ``name`` (:class:`FidelityError` naming the known ones otherwise)."""
+    for r in _LADDER:
+        if r.name == name:
+            return r
+    raise FidelityError(f"unknown ladder row {name!r}; known: {', '.join(row_names())}")
+
+
+# --- scores ------------------------------------------------------------------------------------
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if x is not None and math.isfinite(x) else None
+
+
+def score_ranking(powers: NDArray, ranking: NDArray, conditions: dict[str, NDArray]) -> dict:
+    """The cells of one row.
+
+    Parameters
+    ----------
+    powers : ndarray, shape (n, 64)
+        Measured linear L2 powers [mW] (NaN = missing; such samples are left out).
+    ranking : ndarray of int, shape (n, 64)
+        Beams best first.
+    conditions : dict of str -> ndarray of bool, shape (n,)
+        From :func:`sample_conditions`.
+
+    Returns
+    -------
+    dict
+        ``n``, ``dba`` (top-3, :func:`meshtwin.metrics.dba_score`), ``top1``, ``p50_top1_db``,
+        ``p95_top1_db`` [dB] (:func:`meshtwin.metrics.power_loss_table`; non-finite -> None)
+        and ``dba_by_condition`` ({condition: DBA or None without samples}).
+    """
+    from meshtwin.metrics import best_beam, dba_score, power_loss_table, top_k_accuracy
+
+    rank = np.asarray(ranking, dtype=np.int64)
+    true = best_beam(powers)
+    ok = true >= 0
+    if not ok.any():
+        raise FidelityError("no chosen sample has a measured power")
+    loss = power_loss_table(powers[ok], rank[ok], ks=(1,))
+    by = {}
+    for c in CONDITIONS:
+        sel = ok & conditions[c]
+        by[c] = dba_score(rank[sel, :3], true[sel]) if sel.any() else None
+    return {
+        "n": int(ok.sum()),
+        "dba": dba_score(rank[ok, :3], true[ok]),
+        "top1": top_k_accuracy(rank[ok], true[ok], 1),
+        "p50_top1_db": _finite(loss["p50"][0]),
+        "p95_top1_db": _finite(loss["p95"][0]),
+        "dba_by_condition": by,
+    }
+
+
+# --- the built-in rows -------------------------------------------------------------------------
+
+
+@register_row("ceiling")
+def _ceiling(ctx: FidelityContext, rows: NDArray) -> NDArray:
+    from meshtwin.metrics import rank_beams
+
+    return rank_beams([ctx.sidecars[int(r)]["noiseless_powers_mw"] for r in rows])
+
+
+def true_world_scenario(ctx: FidelityContext):
+    """The scenario with its radio's solver settings replaced by the mesh mode's."""
+    sim = ctx.mesh_config()
+    radio = dataclasses.replace(
+        ctx.scenario.radio,
+        max_depth=ctx.settings.max_depth,
+        samples_per_src=ctx.settings.samples_per_src,
+        **{k: getattr(sim, k) for k in ("diffuse", "diffraction", "refraction") if hasattr(sim, k)},
+    )
+    return dataclasses.replace(ctx.scenario, radio=radio)
+
+
+def true_world_powers(ctx: FidelityContext, rows: NDArray) -> NDArray:
+    """Noise-free beam powers of the generator's true scene re-traced with the mesh mode's
+    solver settings (:func:`true_world_scenario`) and the generator's per-sample ray seeds.
+
+    Returns
+    -------
+    ndarray, shape (len(rows), 64)
+        |w_k^H sqrt(P_tx) g h|^2 [mW] (``noiseless_powers_mw`` of the re-traced sample).
+
+    Raises
+    ------
+    FidelityError
+        The re-traced UE position or objects differ from the sidecar's (the scenario is not the
+        data's).
+    """
+    from meshtwin.synth.generate import simulate_sample
+
+    scenario = true_world_scenario(ctx)
+    out = []
+    for r in rows:
+        side = ctx.sidecars[int(r)]
+        res = simulate_sample(scenario, int(ctx.ds.index[r]) - 1)
+        why = _world_difference(side, res)
+        if why:
+            raise FidelityError(
+                f"the scenario does not reproduce {ctx.ds.root} (sample {int(ctx.ds.index[r])}: "
+                f"{why}): give the file the data were generated from"
+            )
+        out.append(res.noiseless_powers_mw)
+    return np.stack(out)
+
+
+def _world_difference(sidecar: dict, result) -> str | None:
+    """What differs between a sidecar's world and a re-traced sample's (None: the same UE
+    position and the same objects, classes, materials and bounds within
+    :data:`POSITION_TOLERANCE_M`)."""
+    off = float(np.max(np.abs(result.ue_position_m - np.asarray(sidecar["ue_position_m"]))))
+    if off > POSITION_TOLERANCE_M:
+        return f"UE {off:.3g} m away from the ground truth"
+
+    def parts(objects):
+        return [
+            (o["instance_id"], o["class"], p["name"], p["material"], p["bounds_m"])
+            for o in objects
+            for p in o["parts"]
+        ]
+
+    mine, theirs = parts(result.objects), parts(sidecar["objects"])
+    if len(mine) != len(theirs):
+        return f"{len(mine)} object parts, the ground truth has {len(theirs)}"
+    for a, b in zip(mine, theirs, strict=True):
+        if a[:4] != tuple(b[:4]) or not np.allclose(a[4], b[4], rtol=0, atol=POSITION_TOLERANCE_M):
+            return f"object part {a[2]!r} ({a[1]}, {a[3]}) differs from the ground truth's {b[2]!r}"
+    return None
+
+
+@register_row("true_world", needs_scenario=True)
+def _true_world(ctx: FidelityContext, rows: NDArray) -> NDArray:
+    from meshtwin.metrics import rank_beams
+
+    return rank_beams(true_world_powers(ctx, rows))
+
+
+def _mesh_twin_rankings(
+    ctx: FidelityContext, rows: NDArray, perception: str, noise: str = "mild"
+) -> NDArray:
+    """Beams of each row's twin ranked by its mesh-mode beam powers (point-mode fallback)."""
+    from meshtwin.propagation.point_reflector import simulate_point
+    from meshtwin.propagation.sionna_mesh import MeshSimulator, UEInsideMeshError
+    from meshtwin.tasks import rank_from_profiles
+    from meshtwin.workflows import twin_for_sample
+
+    l2, l1 = ctx.ds.site.l2, ctx.ds.site.l1
+    sim_cfg = ctx.mesh_config()
+    out = []
+    for r in rows:
+        twin = twin_for_sample(ctx.ds, int(r), perception, noise, ctx.settings.seed)
+        ctx.notes.setdefault(int(r), {})[f"{ctx.current}_ue_seen"] = bool(twin.ue_seen)
+        try:
+            res = MeshSimulator(twin, l2, l1, sim_cfg).simulate()
+        except UEInsideMeshError:
+            ctx.count("ue_inside_mesh")
+            res = None
+        if res is not None and res.num_paths == 0:
+            ctx.count("no_paths")
+            res = None
+        if res is None:
+            profile = simulate_point(twin, l2.patterns, l1.patterns).profile
+            out.append(rank_from_profiles(profile[None], l2.patterns)[0])
+        else:
+            out.append(np.argsort(-res.l2_powers, kind="stable"))
+    return np.stack(out)
+
+
+register_row("oracle")(lambda ctx, rows: _mesh_twin_rankings(ctx, rows, "oracle"))
+register_row("noisy_mild")(
+    lambda ctx, rows: _mesh_twin_rankings(ctx, rows, "noisy", ctx.settings.noise)
+)
+
+
+@register_row("gps_los")
+def _gps_los(ctx: FidelityContext, rows: NDArray) -> NDArray:
+    from meshtwin.baselines.gps_los import gps_los_ranking, ue_azimuth_deg
+
+    site = ctx.ds.site
+    fixes = np.stack([np.asarray(ctx.ds.ue_latlon_deg[r]).reshape(-1, 2)[-1] for r in rows])
+    return gps_los_ranking(ue_azimuth_deg(fixes, site.bs_latlon_deg, site.bs), site.l2)
+
+
+# --- the run -----------------------------------------------------------------------------------
+
+
+def _settings_record(ctx: FidelityContext, scenario_file, names, skipped) -> dict:
+    sim = ctx.mesh_config()
+    mesh = {"max_depth": ctx.settings.max_depth, "samples_per_src": ctx.settings.samples_per_src}
+    mesh.update({k: getattr(sim, k) for k in ("diffuse", "diffraction", "refraction", "seed")})
+    rec = {
+        "data_dir": str(ctx.ds.root),
+        "scenario": ctx.ds.site.name,
+        "scenario_file": None if scenario_file is None else str(Path(scenario_file).resolve()),
+        "dataset_samples": len(ctx.ds),
+        "samples": ctx.settings.samples,
+        "seed": ctx.settings.seed,
+        "noise": ctx.settings.noise,
+        "mesh": mesh,
+        "rows": list(names),
+        "skipped": skipped,
+        "in_view_rule": "true UE azimuth within site.hfov_deg / 2",
+        "hfov_deg": ctx.ds.site.hfov_deg,
+        "l2_span_deg": list(ctx.ds.site.l2_span_deg),
+    }
+    if ctx.scenario is not None:
+        r = ctx.scenario.radio
+        rec["generator_radio"] = {"max_depth": r.max_depth, "samples_per_src": r.samples_per_src}
+    return rec
+
+
+def _sample_records(ctx, rows, conditions, rankings) -> list[dict]:
+    from meshtwin.metrics import best_beam
+
+    best = best_beam(ctx.ds.powers[rows])
+    out = []
+    for i, r in enumerate(rows):
+        side = ctx.sidecars[int(r)]
+        rec = {
+            "row": int(r),
+            "index": int(ctx.ds.index[r]),
+            "seq_index": int(ctx.ds.seq_index[r]),
+            "los_blocked": bool(side["los_blocked"]),
+            "ue_azimuth_deg": float(conditions["ue_azimuth_deg"][i]),
+            "in_view": bool(conditions["in_view"][i]),
+            "beyond_coverage": bool(conditions["beyond_coverage"][i]),
+            "measured_best_beam": int(best[i]),
+            "top3": {name: [int(b) for b in rank[i, :3]] for name, rank in rankings.items()},
+        }
+        rec.update(ctx.notes.get(int(r), {}))
+        out.append(rec)
+    return out
+
+
+def ladder_context(
+    data_dir: str | Path,
+    settings: FidelitySettings,
+    scenario_file: str | Path | None = None,
+    log: Callable[[str], None] = print,
+) -> FidelityContext:
+    """Open the dataset (and the scenario file), choose the samples and read their sidecars.
+
+    Parameters are those of :func:`run_ladder`.
+
+    Raises
+    ------
+    FidelityError
+        See :func:`open_synthetic_dataset`, :func:`scenario_for_dataset`, :func:`choose_rows`.
+    """
+    ds, summary = open_synthetic_dataset(data_dir)
+    scenario = None if scenario_file is None else scenario_for_dataset(scenario_file, ds, summary)
+    rows = choose_rows(len(ds), settings.samples, settings.seed)
+    sidecars = {
+        int(r): json.loads((ds.sidecar_paths[r] / "sample.json").read_text(encoding="utf-8"))
+        for r in rows
+    }
+    return FidelityContext(ds, scenario, settings, rows, sidecars, log)
+
+
+def run_ladder(
+    data_dir: str | Path,
+    settings: FidelitySettings,
+    scenario_file: str | Path | None = None,
+    log: Callable[[str], None] = print,
+) -> dict:
+    """Evaluate the ladder's rows on the same N samples of one synthetic dataset.
+
+    Parameters
+    ----------
+    data_dir : path-like
+        Folder written by ``meshtwin synth``.
+    settings : FidelitySettings
+    scenario_file : path-like, optional
+        The scenario file the data were generated from (for ``true_world``; rows that need it
+        are skipped without it, recorded in ``settings["skipped"]``).
+    log : callable
+
+    Returns
+    -------
+    dict
+        ``rows`` (one dict per row, see :func:`score_ranking`, plus ``name``), ``samples``
+        (per sample: dataset ``row`` and ``index``, ``seq_index``, ``los_blocked``,
+        ``ue_azimuth_deg`` [deg], ``in_view``, ``beyond_coverage``, ``measured_best_beam``,
+        ``top3`` per row, ``<row>_ue_seen`` of the twin rows), ``settings``, ``diagnostics``
+        ({row: {"seconds", "fallbacks"}}) and ``wall_s``.
+    """
+    t0 = time.perf_counter()
+    names = settings.rows if settings.rows is not None else row_names()
+    ladder = [get_row(n) for n in names]
+    ctx = ladder_context(data_dir, settings, scenario_file, log)
+    ds, scenario, sidecars, rows = ctx.ds, ctx.scenario, ctx.sidecars, ctx.rows
+    conditions = sample_conditions(ds, sidecars, rows)
+    powers = ds.powers[rows]
+    scored, rankings, skipped = [], {}, {}
+    for row in ladder:
+        if row.needs_scenario and scenario is None:
+            skipped[row.name] = "needs the scenario file (--scenario)"
+            log(f"fidelity: {row.name}: skipped ({skipped[row.name]})")
+            continue
+        ctx.current = row.name
+        diag = ctx.diagnostics.setdefault(row.name, {})
+        diag.setdefault("fallbacks", {})
+        ta = time.perf_counter()
+        rank = np.asarray(row.fn(ctx, rows))
+        diag["seconds"] = time.perf_counter() - ta
+        if rank.shape != powers.shape:
+            raise ValueError(f"ladder row {row.name!r}: rankings {rank.shape}, need {powers.shape}")
+        rankings[row.name] = rank
+        scored.append({"name": row.name, **score_ranking(powers, rank, conditions)})
+        log(f"fidelity: {row.name}: DBA {scored[-1]['dba']:.3f} ({diag['seconds']:.1f} s)")
+    return {
+        "rows": scored,
+        "samples": _sample_records(ctx, rows, conditions, rankings),
+        "settings": _settings_record(ctx, scenario_file, [r["name"] for r in scored], skipped),
+        "diagnostics": ctx.diagnostics,
+        "wall_s": time.perf_counter() - t0,
+    }

@@ -1,0 +1,172 @@
+"""Inputs of the fidelity ladder (:mod:`meshtwin.benchmark.fidelity`): the synthetic dataset, the
+scenario file it was generated from (checked against it), the choice of samples and their
+ground-truth conditions.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "CONDITIONS",
+    "FidelityError",
+    "choose_rows",
+    "open_synthetic_dataset",
+    "sample_conditions",
+    "scenario_for_dataset",
+]
+
+#: The condition keys of ``dba_by_condition``, in table order.
+CONDITIONS = ("los", "blocked", "in_view", "out_of_view", "beyond_coverage")
+
+
+class FidelityError(ValueError):
+    """Bad input of the fidelity ladder (the one-line message says what and where)."""
+
+
+def open_synthetic_dataset(data_dir: str | Path):
+    """Read a dataset folder written by ``meshtwin synth`` and its ``summary.json``.
+
+    Returns
+    -------
+    (Dataset, dict)
+
+    Raises
+    ------
+    FidelityError
+        Missing folder, not a synthetic dataset (no ``summary.json``, ``site.json`` or
+        ground-truth sidecars), or an unreadable folder.
+    """
+    from meshtwin.data import read_scenario
+
+    root = Path(data_dir)
+    if not root.is_dir():
+        raise FidelityError(f"dataset folder {str(root)!r} does not exist")
+    summary_path = root / "summary.json"
+    if not summary_path.is_file() or not (root / "site.json").is_file():
+        raise FidelityError(
+            f"{root}: not a synthetic dataset (no summary.json or site.json; the fidelity ladder "
+            "needs a folder written by `meshtwin synth`)"
+        )
+    try:
+        summary = json.loads(summary_path.read_text(encoding="utf-8"))
+        ds = read_scenario(root)
+    except (OSError, ValueError) as err:
+        raise FidelityError(f"{root}: cannot be read: {err}") from None
+    if not isinstance(summary, dict) or "scenario" not in summary:
+        raise FidelityError(f"{summary_path}: not a `meshtwin synth` summary (no 'scenario')")
+    if len(ds) == 0 or any(p is None for p in ds.sidecar_paths):
+        raise FidelityError(f"{root}: not a synthetic dataset (samples without ground truth)")
+    return ds, summary
+
+
+def choose_rows(num_rows: int, n: int, seed: int) -> NDArray:
+    """A fixed, seeded, evenly spread choice of ``n`` of ``num_rows`` dataset rows: one row drawn
+    at random from each of ``n`` consecutive, (nearly) equal blocks.
+
+    Returns
+    -------
+    ndarray of int, shape (n,)
+        Sorted dataset rows (0-based).
+
+    Examples
+    --------
+    >>> choose_rows(10, 10, 0).tolist()
+    [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
+    >>> len(set(choose_rows(100, 5, 3).tolist()))
+    5
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise FidelityError(f"--samples: expected a positive integer, got {n!r}")
+    if n > num_rows:
+        raise FidelityError(f"--samples {n}: the dataset has only {num_rows} samples")
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 71]))
+    return np.array([int(rng.choice(b)) for b in np.array_split(np.arange(num_rows), n)])
+
+
+def _first_difference(a, b, key: str = "") -> str | None:
+    """Dotted key of the first difference between two JSON-like values (None when equal)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in sorted(set(a) | set(b)):
+            d = _first_difference(a.get(k), b.get(k), f"{key}.{k}" if key else k)
+            if d:
+                return d
+        return None
+    return None if a == b else key
+
+
+def _dotted(d, key: str):
+    for k in key.split("."):
+        d = d.get(k) if isinstance(d, dict) else None
+    return d
+
+
+def scenario_for_dataset(path: str | Path, ds, summary: dict):
+    """The scenario file a dataset was generated from, sized like the dataset.
+
+    The dataset's image size (``site.json``) and a ``num_samples`` covering its largest sample
+    index are applied (passes and placements do not depend on ``num_samples`` beyond its end, so
+    each index maps to the same sample). The name must be ``summary.json``'s and the site it
+    implies must be ``site.json`` (codebook, BS pose, camera, array).
+
+    Raises
+    ------
+    FidelityError
+        Missing or malformed file, or a scenario that does not match the dataset.
+    """
+    from meshtwin.synth.generate import site_for
+    from meshtwin.synth.scenario import ScenarioError, load_scenario
+
+    try:
+        s = load_scenario(path)
+    except (FileNotFoundError, ScenarioError) as err:
+        raise FidelityError(str(err)) from None
+    if s.name != summary["scenario"]:
+        raise FidelityError(
+            f"scenario file {str(path)!r} is scenario {s.name!r}, but {ds.root} holds "
+            f"{summary['scenario']!r} (summary.json): give the file the data were generated from"
+        )
+    site = ds.site
+    s = s.with_overrides(
+        num_samples=int(ds.index.max()),
+        image_width_px=site.image_width_px,
+        image_height_px=site.image_height_px,
+    )
+    mine, theirs = site_for(s).to_dict(), site.to_dict()
+    mine.pop("format", None)
+    theirs.pop("format", None)
+    diff = _first_difference(mine, theirs)
+    if diff:
+        raise FidelityError(
+            f"scenario file {str(path)!r} does not match {ds.root}: its site has {diff} = "
+            f"{_dotted(mine, diff)!r}, site.json {_dotted(theirs, diff)!r}"
+        )
+    return s
+
+
+def sample_conditions(ds, sidecars: dict, rows: NDArray) -> dict[str, NDArray]:
+    """Ground-truth conditions of each chosen sample (see the module docstring).
+
+    Returns
+    -------
+    dict
+        ``ue_azimuth_deg`` (n,) [deg] and a bool array (n,) per key of :data:`CONDITIONS`.
+    """
+    site = ds.site
+    pos = np.array([sidecars[int(r)]["ue_position_m"] for r in rows], dtype=float).reshape(-1, 3)
+    az = site.bs.azimuth_deg(pos)
+    blocked = np.array([bool(sidecars[int(r)]["los_blocked"]) for r in rows])
+    in_view = np.abs(az) <= site.hfov_deg / 2.0
+    lo, hi = site.l2_span_deg
+    return {
+        "ue_azimuth_deg": az,
+        "los": ~blocked,
+        "blocked": blocked,
+        "in_view": in_view,
+        "out_of_view": ~in_view,
+        "beyond_coverage": (az < lo) | (az > hi),
+    }
