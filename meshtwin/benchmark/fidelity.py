@@ -165,17 +165,17 @@ class FidelityContext:
         fb = self.diagnostics.setdefault(self.current, {}).setdefault("fallbacks", {})
         fb[key] = fb.get(key, 0) + 1
 
-    def mesh_config(self):
+    def mesh_sim_config(self):
         """The mesh-mode solver settings (the benchmark's :func:`~meshtwin.benchmark.twins.
-        mesh_config` with this run's depth and rays)."""
+        mesh_sim_config` with this run's depth and rays)."""
         from meshtwin.benchmark.protocol import BenchmarkConfig
-        from meshtwin.benchmark.twins import mesh_config
+        from meshtwin.benchmark.twins import mesh_sim_config
 
         s = self.settings
         cfg = BenchmarkConfig(
             scenarios=(), mesh_max_depth=s.max_depth, mesh_samples_per_src=s.samples_per_src
         )
-        return mesh_config(cfg)
+        return mesh_sim_config(cfg)
 
 
 #: A row: ``fn(ctx, rows) -> ndarray of int, shape (len(rows), 64)``, beams best first.
@@ -303,7 +303,7 @@ def _ceiling(ctx: FidelityContext, rows: NDArray) -> NDArray:
 
 def true_world_scenario(ctx: FidelityContext):
     """The scenario with its radio's solver settings replaced by the mesh mode's."""
-    sim = ctx.mesh_config()
+    sim = ctx.mesh_sim_config()
     radio = dataclasses.replace(
         ctx.scenario.radio,
         max_depth=ctx.settings.max_depth,
@@ -386,7 +386,7 @@ def _mesh_twin_rankings(
     from meshtwin.workflows import twin_for_sample
 
     l2, l1 = ctx.ds.site.l2, ctx.ds.site.l1
-    sim_cfg = ctx.mesh_config()
+    sim_cfg = ctx.mesh_sim_config()
     out = []
     for r in rows:
         twin = twin_for_sample(ctx.ds, int(r), perception, noise, ctx.settings.seed)
@@ -426,9 +426,11 @@ def _gps_los(ctx: FidelityContext, rows: NDArray) -> NDArray:
 
 
 def _settings_record(ctx: FidelityContext, scenario_file, names, skipped) -> dict:
-    sim = ctx.mesh_config()
+    sim = ctx.mesh_sim_config()
     mesh = {"max_depth": ctx.settings.max_depth, "samples_per_src": ctx.settings.samples_per_src}
-    mesh.update({k: getattr(sim, k) for k in ("diffuse", "diffraction", "refraction", "seed")})
+    mesh.update(
+        {k: getattr(sim.trace, k) for k in ("diffuse", "diffraction", "refraction", "seed")}
+    )
     rec = {
         "data_dir": str(ctx.ds.root),
         "scenario": ctx.ds.site.name,
