@@ -29,6 +29,7 @@ _EPILOG = """\
 examples:
   meshtwin build data/synth31 --index 12 --out runs/twin
   meshtwin build data/synth31 --index 12 --perception noisy --noise harsh --out runs/twin
+  meshtwin build data/synth31 --index 40 --site-twin runs/site --out runs/twin
   meshtwin build --image photo.jpg --ue-gps 33.4203,-111.9291 --site site.json \\
       --depth-model depth.onnx --detector yolo11n.onnx --out runs/photo
 """
@@ -106,6 +107,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         metavar="N",
         help="maximum triangles per object mesh (default 1500)",
     )
+    site_twin = p.add_argument_group("site twin")
+    site_twin.add_argument(
+        "--site-twin",
+        metavar="SITE_DIR",
+        help="static site twin from 'meshtwin build-site': reconstruct only the image's "
+        "vehicles, persons and UE and add them to it (its frames must precede --index)",
+    )
     p.set_defaults(func=run)
     return p
 
@@ -148,7 +156,12 @@ def run(args: argparse.Namespace) -> int:
         config = MeshingConfig(
             method=args.mesh_method, solid=args.solid, triangle_budget=args.triangle_budget
         )
-        built = build_and_save(inputs, args.out, config)
+        if args.site_twin:
+            from meshtwin.sitetwin import build_and_save_with_site
+
+            built = build_and_save_with_site(inputs, args.site_twin, args.out, config)
+        else:
+            built = build_and_save(inputs, args.out, config)
     except (BuildError, ValueError, FileNotFoundError) as err:
         print(f"meshtwin build: {err}", file=sys.stderr)
         return 2

@@ -13,7 +13,7 @@ from meshtwin import cli
 from meshtwin.cli import build_parser, main
 from meshtwin.cli._common import perception_options
 
-NAMES = ["selfcheck", "synth", "build", "simulate", "adapt", "demo"]
+NAMES = ["selfcheck", "synth", "build", "build-site", "simulate", "adapt", "demo"]
 
 
 def _subparsers(parser):
@@ -22,7 +22,7 @@ def _subparsers(parser):
 
 
 def test_every_command_is_a_module_with_add_parser_and_run():
-    assert [m.__name__.rsplit(".", 1)[-1] for m in cli.COMMANDS] == NAMES
+    assert [m.__name__.rsplit(".", 1)[-1].replace("_", "-") for m in cli.COMMANDS] == NAMES
     for module in cli.COMMANDS:
         assert callable(module.add_parser) and callable(module.run)
     assert list(_subparsers(build_parser())) == NAMES

@@ -1,0 +1,150 @@
+"""Which frames build a site twin, and their perception.
+
+The rule is **no look-ahead**: the site twin used for a sample is built from frames recorded
+before it only. Frames are ordered by the dataset's sample index (DeepSense numbers its samples
+in recording order).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["perceive_rows", "rows_before", "site_twin_for_dataset"]
+
+
+def rows_before(
+    index: NDArray, before: int | None = None, num_frames: int | None = None, latest: bool = False
+) -> NDArray:
+    """Rows of a dataset usable for a site twin: sample index below ``before``.
+
+    Parameters
+    ----------
+    index : ndarray of int, shape (num_samples,)
+        The dataset's sample indices (``Dataset.index``).
+    before : int, optional
+        Only rows whose sample index is strictly below this (the sample to predict); None: all.
+    num_frames : int, optional
+        At most this many rows (>= 1); None: all that qualify.
+    latest : bool
+        Take the ``num_frames`` most recent qualifying rows instead of the first ones.
+
+    Returns
+    -------
+    ndarray of int, shape (n,)
+        Rows (0-based positions into the dataset), in sample-index order.
+
+    Raises
+    ------
+    ValueError
+        ``num_frames`` < 1, or no row qualifies.
+
+    Examples
+    --------
+    >>> rows_before(np.array([5, 6, 7, 8]), before=7).tolist()
+    [0, 1]
+    >>> rows_before(np.array([5, 6, 7, 8]), num_frames=2, latest=True).tolist()
+    [2, 3]
+    """
+    idx = np.asarray(index, dtype=np.int64).reshape(-1)
+    if num_frames is not None and int(num_frames) < 1:
+        raise ValueError(f"the number of frames must be >= 1, got {num_frames}")
+    order = np.argsort(idx, kind="stable")
+    if before is not None:
+        order = order[idx[order] < int(before)]
+    if order.size == 0:
+        where = f" with a sample index below {before}" if before is not None else ""
+        raise ValueError(f"no frames{where} to build the site twin from")
+    if num_frames is not None:
+        order = order[-int(num_frames) :] if latest else order[: int(num_frames)]
+    return order
+
+
+def perceive_rows(
+    ds, rows, perception: str = "oracle", noise: str = "mild", seed: int = 0, models=None
+):
+    """Perception of dataset rows, as :func:`meshtwin.workflows.twin_for_sample` runs it.
+
+    Parameters
+    ----------
+    ds : meshtwin.data.Dataset
+        With its site.
+    rows : sequence of int
+        0-based rows.
+    perception : {"oracle", "noisy", "onnx"}
+        ``oracle``/``noisy`` read the ground-truth sidecars (the noisy seed is ``seed`` plus the
+        row's sample index); ``onnx`` runs ``models`` on the rows' images.
+    noise : str
+        Preset of the noisy backend.
+    seed : int
+    models : meshtwin.workflows.OnnxModelFiles, optional
+        Required by ``onnx``.
+
+    Returns
+    -------
+    list of PerceptionResult
+    """
+    from meshtwin.workflows import BuildError, _onnx_perception, _sidecar_perception, read_image
+
+    site = ds.site
+    if site is None:
+        raise BuildError(f"{ds.root}: no site.json; give the site file with --site")
+    shape = (site.camera.intrinsics.height_px, site.camera.intrinsics.width_px)
+    if perception in ("oracle", "noisy"):
+        return [
+            _sidecar_perception(ds, int(r), perception, noise, seed + int(ds.index[r]), shape)
+            for r in rows
+        ]
+    if perception != "onnx":
+        raise BuildError(f"unknown perception backend {perception!r}; use oracle, noisy or onnx")
+    backend = _onnx_perception(models, site)
+    return [backend.run(read_image(ds.image_paths[int(r)][-1], site)) for r in rows]
+
+
+def site_twin_for_dataset(
+    ds,
+    rows,
+    perception: str = "oracle",
+    noise: str = "mild",
+    seed: int = 0,
+    models=None,
+    *,
+    quantile: float = 0.8,
+    meshing=None,
+):
+    """Build the site twin of a dataset from some of its rows.
+
+    Parameters
+    ----------
+    ds : meshtwin.data.Dataset
+    rows : sequence of int
+        0-based rows to fuse (e.g. from :func:`rows_before`).
+    perception, noise, seed, models
+        As for :func:`perceive_rows`.
+    quantile : float
+        Fusion range quantile.
+    meshing : MeshingConfig, optional
+
+    Returns
+    -------
+    meshtwin.sitetwin.site_twin.SiteTwin
+    """
+    import time
+
+    from meshtwin.sitetwin.site_twin import build_site_twin
+
+    rows = [int(r) for r in rows]
+    t0 = time.perf_counter()
+    per = perceive_rows(ds, rows, perception, noise, seed, models)
+    t1 = time.perf_counter()
+    backend = perception if perception != "noisy" else f"noisy:{noise}"
+    st = build_site_twin(
+        per,
+        ds.site,
+        frame_indices=[int(ds.index[r]) for r in rows],
+        quantile=quantile,
+        meshing=meshing,
+        source={"dataset": str(ds.root), "perception": backend, "site": ds.site.to_dict()},
+    )
+    st.provenance["timings_s"] = {"perception": t1 - t0, **st.provenance["timings_s"]}
+    return st
