@@ -32,6 +32,7 @@ __all__ = [
     "TracedPaths",
     "build_rt_scene",
     "builtin_scene_path",
+    "edit_rt_scene",
     "move_objects",
     "path_kind",
     "ray_cast",
@@ -462,3 +463,65 @@ def move_objects(rts: RTScene, bbox_centres_m: dict[str, NDArray]) -> None:
 
     for name, centre in bbox_centres_m.items():
         rts.scene.get(name).position = _point(mi, centre)
+
+
+def edit_rt_scene(
+    rts: RTScene, add: Sequence[SceneObject] = (), remove: Sequence[str] = (), materials=None
+) -> RTScene:
+    """Add and remove objects of a scene in one edit (no rebuild of the other objects).
+
+    Parameters
+    ----------
+    rts : RTScene
+        From :func:`build_rt_scene` (or an earlier edit); its Sionna scene is edited in place.
+    add : sequence of SceneObject
+        Objects to add; their names must not be in the scene after ``remove``.
+    remove : sequence of str
+        Names of objects to remove.
+    materials : mapping of name -> RadioMaterialSpec, optional
+        Material table of the added objects (default :data:`meshtwin.materials.MATERIALS`); the
+        scene's radio material of the same name is reused when it exists.
+
+    Returns
+    -------
+    RTScene
+        The edited scene with its object list (kept objects in their order, then the added ones).
+    """
+    rt = import_sionna_rt()
+    import mitsuba as mi
+
+    gone = set(remove)
+    unknown = sorted(gone - set(rts.names))
+    if unknown:
+        raise ValueError(f"cannot remove objects that are not in the scene: {unknown[:5]}")
+    names = [n for n in rts.names if n not in gone] + [o.name for o in add]
+    if len(set(names)) != len(names):
+        dup = sorted({n for n in names if names.count(n) > 1})
+        raise ValueError(f"object names must be unique; repeated: {dup[:5]}")
+    table = MATERIALS if materials is None else materials
+    existing = rts.scene.radio_materials
+    created = {}
+    for o in add:
+        k = o.material
+        if k in created:
+            continue
+        mat = existing.get(f"mat-{k}") or existing.get(k)
+        if mat is None:
+            spec = table[k]
+            mat = rt.RadioMaterial(
+                f"mat-{k}",
+                thickness=spec.thickness_m,
+                relative_permittivity=spec.relative_permittivity,
+                conductivity=spec.conductivity_s_per_m,
+                scattering_coefficient=spec.scattering_coefficient,
+                xpd_coefficient=spec.xpd_coefficient,
+            )
+        created[k] = mat
+    new = [
+        rt.SceneObject(mi_mesh=_mi_mesh(mi, o), name=o.name, radio_material=created[o.material])
+        for o in add
+    ]
+    if new or gone:
+        rts.scene.edit(add=new or None, remove=sorted(gone) or None)
+    id_to_index = {int(rts.scene.get(n).object_id): i for i, n in enumerate(names)}
+    return RTScene(rts.scene, names, id_to_index)
