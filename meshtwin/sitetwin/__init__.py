@@ -5,7 +5,8 @@ frame, the twin's facades have holes behind passing vehicles, trees and poles. T
 the static part of frames 0..k-1 (:mod:`~meshtwin.sitetwin.fusion`), meshes it once
 (:mod:`~meshtwin.sitetwin.site_twin`), and each later frame adds only its vehicles, persons and
 UE (:mod:`~meshtwin.sitetwin.combine`). Frames are chosen without look-ahead
-(:mod:`~meshtwin.sitetwin.frames`).
+(:mod:`~meshtwin.sitetwin.frames`). :class:`~meshtwin.sitetwin.scene.SiteScene` keeps one ray
+tracing scene of the static part and edits each frame's dynamic objects into it.
 """
 
 from meshtwin.sitetwin.combine import (
@@ -23,6 +24,7 @@ from meshtwin.sitetwin.fusion import (
     fuse_frames,
     fuse_images,
 )
+from meshtwin.sitetwin.scene import SiteScene
 from meshtwin.sitetwin.site_twin import (
     SITE_TWIN_FORMAT,
     SiteMismatchError,
@@ -37,6 +39,7 @@ __all__ = [
     "FusionError",
     "LookAheadError",
     "SiteMismatchError",
+    "SiteScene",
     "SiteTwin",
     "StaticFrame",
     "build_and_save_with_site",
