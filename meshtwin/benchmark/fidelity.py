@@ -63,6 +63,7 @@ from meshtwin.benchmark.fidelity_inputs import (
     scenario_for_dataset,
 )
 from meshtwin.benchmark.fidelity_report import fidelity_markdown, write_fidelity
+from meshtwin.benchmark.fidelity_twins import mesh_twin_rankings
 
 __all__ = [
     "CONDITIONS",
@@ -376,40 +377,10 @@ def _true_world(ctx: FidelityContext, rows: NDArray) -> NDArray:
     return rank_beams(true_world_powers(ctx, rows))
 
 
-def _mesh_twin_rankings(
-    ctx: FidelityContext, rows: NDArray, perception: str, noise: str = "mild"
-) -> NDArray:
-    """Beams of each row's twin ranked by its mesh-mode beam powers (point-mode fallback)."""
-    from meshtwin.propagation.point_reflector import simulate_point
-    from meshtwin.propagation.sionna_mesh import MeshSimulator, UEInsideMeshError
-    from meshtwin.tasks import rank_from_profiles
-    from meshtwin.workflows import twin_for_sample
-
-    l2, l1 = ctx.ds.site.l2, ctx.ds.site.l1
-    sim_cfg = ctx.mesh_sim_config()
-    out = []
-    for r in rows:
-        twin = twin_for_sample(ctx.ds, int(r), perception, noise, ctx.settings.seed)
-        ctx.notes.setdefault(int(r), {})[f"{ctx.current}_ue_seen"] = bool(twin.ue_seen)
-        try:
-            res = MeshSimulator(twin, l2, l1, sim_cfg).simulate()
-        except UEInsideMeshError:
-            ctx.count("ue_inside_mesh")
-            res = None
-        if res is not None and res.num_paths == 0:
-            ctx.count("no_paths")
-            res = None
-        if res is None:
-            profile = simulate_point(twin, l2.patterns, l1.patterns).profile
-            out.append(rank_from_profiles(profile[None], l2.patterns)[0])
-        else:
-            out.append(np.argsort(-res.l2_powers, kind="stable"))
-    return np.stack(out)
-
-
-register_row("oracle")(lambda ctx, rows: _mesh_twin_rankings(ctx, rows, "oracle"))
+register_row("oracle")(lambda ctx, rows: mesh_twin_rankings(ctx, rows, "oracle"))
+register_row("oracle+site")(lambda ctx, rows: mesh_twin_rankings(ctx, rows, "oracle", site=True))
 register_row("noisy_mild")(
-    lambda ctx, rows: _mesh_twin_rankings(ctx, rows, "noisy", ctx.settings.noise)
+    lambda ctx, rows: mesh_twin_rankings(ctx, rows, "noisy", ctx.settings.noise)
 )
 
 

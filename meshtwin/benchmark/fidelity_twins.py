@@ -1,0 +1,84 @@
+"""Twins of the fidelity ladder's rows: per frame or on a site twin of earlier frames, with
+optional completion steps, ranked by their mesh-mode beam powers.
+
+``ctx`` is the ladder's :class:`~meshtwin.benchmark.fidelity.FidelityContext` (dataset, settings,
+counters, per-sample notes).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["SITE_TWIN_FRAMES", "mesh_twin_rankings"]
+
+
+#: Frames a site-twin row fuses per sample: the latest rows recorded before the sample.
+SITE_TWIN_FRAMES = 30
+
+
+def _frame_twin(ctx, row: int, perception: str, noise: str, meshing=None):
+    """The per-frame twin of one row."""
+    from meshtwin.workflows import twin_for_sample
+
+    return twin_for_sample(ctx.ds, row, perception, noise, ctx.settings.seed, meshing=meshing)
+
+
+def _site_frame_twin(ctx, row: int, perception: str, noise: str, meshing=None):
+    """The site twin of the :data:`SITE_TWIN_FRAMES` latest rows before ``row`` (no look-ahead)
+    plus the row's own dynamic objects; the per-frame twin when no earlier row exists."""
+    from meshtwin.sitetwin.combine import twin_for_sample_with_site
+    from meshtwin.sitetwin.frames import rows_before, site_twin_for_dataset
+
+    earlier = rows_before(
+        ctx.ds.index, before=int(ctx.ds.index[row]), num_frames=SITE_TWIN_FRAMES, latest=True
+    )
+    if len(earlier) == 0:
+        ctx.count("cold_start")
+        return _frame_twin(ctx, row, perception, noise, meshing)
+    site = site_twin_for_dataset(
+        ctx.ds, earlier, perception, noise, ctx.settings.seed, meshing=meshing
+    )
+    return twin_for_sample_with_site(
+        ctx.ds, row, site, perception, noise, ctx.settings.seed, meshing=meshing
+    )
+
+
+def mesh_twin_rankings(
+    ctx,
+    rows: NDArray,
+    perception: str,
+    noise: str = "mild",
+    *,
+    site: bool = False,
+    meshing=None,
+) -> NDArray:
+    """Beams of each row's twin ranked by its mesh-mode beam powers (point-mode fallback).
+
+    ``site``: build the twin on a site twin of earlier frames; ``meshing``: a
+    :class:`~meshtwin.reconstruct.meshing.MeshingConfig` (completion steps)."""
+    from meshtwin.propagation.point_reflector import simulate_point
+    from meshtwin.propagation.sionna_mesh import MeshSimulator, UEInsideMeshError
+    from meshtwin.tasks import rank_from_profiles
+
+    l2, l1 = ctx.ds.site.l2, ctx.ds.site.l1
+    sim_cfg = ctx.mesh_sim_config()
+    make = _site_frame_twin if site else _frame_twin
+    out = []
+    for r in rows:
+        twin = make(ctx, int(r), perception, noise, meshing)
+        ctx.notes.setdefault(int(r), {})[f"{ctx.current}_ue_seen"] = bool(twin.ue_seen)
+        try:
+            res = MeshSimulator(twin, l2, l1, sim_cfg).simulate()
+        except UEInsideMeshError:
+            ctx.count("ue_inside_mesh")
+            res = None
+        if res is not None and res.num_paths == 0:
+            ctx.count("no_paths")
+            res = None
+        if res is None:
+            profile = simulate_point(twin, l2.patterns, l1.patterns).profile
+            out.append(rank_from_profiles(profile[None], l2.patterns)[0])
+        else:
+            out.append(np.argsort(-res.l2_powers, kind="stable"))
+    return np.stack(out)
