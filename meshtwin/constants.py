@@ -13,6 +13,13 @@ Sources are abbreviated as follows:
 * [SI]     SI brochure, 9th ed. (2019): exact defining constant.
 * [TV]     torchvision ImageNet classification references (``transforms.Normalize``), the
   input normalisation of ImageNet-pretrained networks.
+* [EU]     Council Directive 96/53/EC (weights and dimensions of road vehicles in the EU), Annex I
+  §1: maximum width 2.55 m, maximum height 4.00 m, maximum length 12.00 m (rigid motor vehicle).
+* [OEM]    Manufacturers' published exterior dimensions (length x width without mirrors x height):
+  VW Golf 8 4.28 x 1.79 x 1.46 m, Toyota Camry XV70 4.89 x 1.84 x 1.45 m; large panel vans
+  (Ford Transit, Mercedes-Benz Sprinter, medium wheelbase and roof) about 5.5-6.0 x 2.0-2.1 x
+  2.3-2.7 m; 12 m single-deck city buses (Mercedes-Benz Citaro, MAN Lion's City 12) 12.0-12.1 x
+  2.55 x 3.0-3.3 m.
 """
 
 from __future__ import annotations
@@ -143,6 +150,31 @@ IMAGENET_STD: tuple[float, float, float] = (0.229, 0.224, 0.225)
 REFLECTANCE_BY_CLASS: MappingProxyType[str, float] = MappingProxyType(
     {"tree": 0.3, "car": 1.0, "pole": 0.6}
 )
+
+# --- Class-typical sizes (amodal completion, meshtwin.reconstruct.completion) ------------------
+
+#: Class-typical body (length, width, height) [m] of each vehicle class: the box an amodally
+#: completed vehicle gets (never smaller than what is visible of it). Car: a compact/mid-size
+#: passenger car [OEM]. Van: a large panel van [OEM]. Bus: a 12 m single-deck city bus at the
+#: 2.55 m width limit [EU, OEM]. Truck: a rigid box truck, 8-10 m long, 2.5 m wide, 3.5-4.0 m high
+#: (below the 4.0 m limit) [EU]. Rounded values of a class, not of any one model.
+VEHICLE_SIZE_M: MappingProxyType[str, tuple[float, float, float]] = MappingProxyType(
+    {
+        "car": (4.5, 1.8, 1.5),
+        "van": (5.5, 2.0, 2.4),
+        "bus": (12.0, 2.55, 3.2),
+        "truck": (9.0, 2.5, 3.8),
+    }
+)
+
+#: Radius of a completed tree's trunk [m] (stated reasoning: urban street trees have trunk
+#: diameters of about 0.2-0.6 m at breast height; 0.4 m is the middle of that range).
+TREE_TRUNK_RADIUS_M: float = 0.2
+
+#: Least depth of a completed building behind its facade [m] (stated reasoning: a street-front
+#: building is at least one row of rooms, about 10 m, deep; the radio paths of the street only
+#: meet its facade and side walls, so a deeper true building changes nothing in front of it).
+BUILDING_MIN_DEPTH_M: float = 10.0
 
 # --- Metrics ------------------------------------------------------------------------------------
 

@@ -7,7 +7,9 @@ to a folder that users can open elsewhere:
 =========================  =====================================================================
 ``twin.json``              everything but the heavy arrays (format ``meshtwin-twin/1``)
 ``points.npz``             each object's back-projected points, ``obj_<id>`` (n, 3) float32 [m]
-``meshes/<name>.ply``      one binary PLY per object mesh, and ``ground.ply``
+``meshes/<name>.ply``      one binary PLY per object mesh, and ``ground.ply``; an amodally
+                           completed object also keeps its visible-surface mesh in
+                           ``meshes/<name>.visible.ply``
 ``twin.glb``               one node per object, coloured by class (any glTF viewer)
 ``sionna/scene.xml``       a Sionna RT scene (+ ``sionna/meshes/*.ply``) that
                            ``sionna.rt.load_scene(path, merge_shapes=False)`` loads with the
@@ -16,7 +18,9 @@ to a folder that users can open elsewhere:
 
 :meth:`DigitalTwin.load` reads a saved folder back. Coordinates are world ENU [m] (origin on the
 ground below the BS); the UE's own object is exported but flagged (``is_ue``) and left out of
-:meth:`DigitalTwin.radio_objects`, since the UE transmits from it.
+:meth:`DigitalTwin.radio_objects`, since the UE transmits from it. The UE body, a car-sized box
+below the UE antenna that stands for the UE's vehicle (``ue_body``, see
+:mod:`meshtwin.reconstruct.completion`), is part of the radio scene.
 """
 
 from __future__ import annotations
@@ -89,8 +93,15 @@ class TwinObject:
     reflector : PointReflector or None
         None for classes that are not point reflectors, and for the UE.
     mesh : ReconstructedMesh or None
-        None when the object was too small to mesh.
+        None when the object was too small to mesh. The amodal mesh when the object was
+        completed.
     is_ue : bool
+        The object perception matched to the UE's GPS fix (left out of the radio scene).
+    ue_body : bool
+        The UE body: a car box below the UE antenna added from priors (no points; kept in the
+        radio scene).
+    visible_mesh : ReconstructedMesh or None
+        The visible-surface mesh of an amodally completed object; None otherwise.
     """
 
     object_id: int
@@ -102,6 +113,8 @@ class TwinObject:
     reflector: PointReflector | None
     mesh: Any
     is_ue: bool = False
+    ue_body: bool = False
+    visible_mesh: Any = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -151,7 +164,8 @@ class DigitalTwin:
         return self.bs.world_to_bs(self.ue_position_m[None])[0]
 
     def radio_objects(self, include_ue: bool = False) -> list[SceneObject]:
-        """The meshes a ray tracer sees: every meshed object (not the UE's) and the ground."""
+        """The meshes a ray tracer sees: every meshed object (not the UE's; the UE body is one of
+        them) and the ground."""
         out = [
             SceneObject("ground", self.ground.vertices_m, self.ground.faces, "ground", "asphalt", 1)
         ]
@@ -166,7 +180,7 @@ class DigitalTwin:
                     o.class_name,
                     o.material,
                     o.object_id + 1,
-                    is_ue=o.is_ue,
+                    is_ue=o.is_ue or o.ue_body,
                 )
             )
         return out
@@ -202,6 +216,7 @@ class DigitalTwin:
                     "score": o.score,
                     "material": o.material,
                     "is_ue": o.is_ue,
+                    "ue_body": o.ue_body,
                     "num_points": len(o.points_m),
                     "reflector": None
                     if o.reflector is None
@@ -216,6 +231,13 @@ class DigitalTwin:
                         "file": f"meshes/{o.name}.ply",
                         "method": o.mesh.method,
                         "num_faces": len(o.mesh.faces),
+                    },
+                    "visible_mesh": None
+                    if o.visible_mesh is None
+                    else {
+                        "file": f"meshes/{o.name}.visible.ply",
+                        "method": o.visible_mesh.method,
+                        "num_faces": len(o.visible_mesh.faces),
                     },
                 }
             )
@@ -293,6 +315,11 @@ class DigitalTwin:
             colour = (np.array([*CLASS_COLOURS[cls], 1.0]) * 255).astype(np.uint8)
             tm.visual.face_colors = np.tile(colour, (len(mesh.faces), 1))
             scene.add_geometry(tm, node_name=name, geom_name=name)
+        for o in self.objects:
+            if o.visible_mesh is not None:
+                trimesh.Trimesh(
+                    o.visible_mesh.vertices_m, o.visible_mesh.faces, process=False
+                ).export(root / "meshes" / f"{o.name}.visible.ply", encoding="binary")
         scene.export(root / "twin.glb")
         self._write_sionna(root / "sionna")
 
@@ -365,6 +392,8 @@ class DigitalTwin:
                     ),
                     mesh=None if o["mesh"] is None else mesh(o["mesh"]),
                     is_ue=o["is_ue"],
+                    ue_body=o.get("ue_body", False),
+                    visible_mesh=None if o.get("visible_mesh") is None else mesh(o["visible_mesh"]),
                 )
             )
         c = d["camera"]

@@ -399,6 +399,7 @@ def twin_for_sample(
             site,
             np.asarray(ds.ue_latlon_deg[row]).reshape(-1, 2)[-1],
             meshing=meshing,
+            ue_track_latlon_deg=np.asarray(ds.ue_latlon_deg[row]).reshape(-1, 2),
             source={
                 "dataset": str(ds.root),
                 "index": int(ds.index[row]),

@@ -18,6 +18,7 @@ from meshtwin.constants import REFLECTANCE_BY_CLASS
 from meshtwin.gps import latlon_to_enu
 from meshtwin.materials import material_for_class
 from meshtwin.perception.base import PerceptionResult
+from meshtwin.reconstruct import completion
 from meshtwin.reconstruct.meshing import (
     DEFAULT_SMOOTH_SIGMA_PX,
     MeshingConfig,
@@ -141,6 +142,7 @@ def build_twin(
     *,
     meshing: MeshingConfig | None = None,
     source: dict | None = None,
+    ue_track_latlon_deg: ArrayLike | None = None,
 ) -> DigitalTwin:
     """Build the digital twin of one image.
 
@@ -158,12 +160,18 @@ def build_twin(
         Meshing parameters (defaults of :class:`MeshingConfig`).
     source : dict, optional
         Provenance recorded in the twin (dataset, sample index, perception backend).
+    ue_track_latlon_deg : array_like, shape (num_fixes, 2), optional
+        The UE's GPS fixes (latitude, longitude) [deg], oldest first (the last normally is
+        ``ue_latlon_deg``); only the UE body (``meshing.ue_body``) uses them, for the direction
+        of motion.
 
     Returns
     -------
     DigitalTwin
         Its ``info`` holds the time per stage [s], the objects skipped (too few pixels), and
-        warnings (no instances; UE not seen).
+        warnings (no instances; UE not seen; completions dropped, UE body shrunk or skipped);
+        with ``meshing.completion == "amodal"`` or ``meshing.ue_body``, ``info["completion"]``
+        lists the completed objects and the UE body's size and orientation rule.
     """
     meshing = meshing or MeshingConfig()
     camera, bs = site.camera, site.bs
@@ -177,17 +185,7 @@ def build_twin(
     points = object_points(perception, camera)
     ue_xyz = latlon_to_enu(ue_ll[0], ue_ll[1], ref[0], ref[1])
     ue_xyz = np.array([ue_xyz[0], ue_xyz[1], float(site.ue_antenna_height_m)])
-    ue_id, ue_dist = identify_ue(points, ue_xyz, camera.pose.position_m)
-    uv, front = camera.project(ue_xyz[None])
-    in_view = bool(front[0] and in_image(uv, camera.intrinsics)[0])
-    if not in_view:
-        notes.append("the UE's GPS fix is outside the camera's view: UE not seen")
-        ue_id = None
-    elif ue_id is None:
-        notes.append(
-            f"no visible object within {UE_MATCH_RADIUS_M} m of the UE's GPS fix: UE not seen "
-            "(occluded or not segmented)"
-        )
+    ue_id, ue_dist = _locate_ue(points, ue_xyz, camera, notes)
     timings["reconstruction"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -221,6 +219,10 @@ def build_twin(
                 is_ue=is_ue,
             )
         )
+    extra = None
+    if meshing.completion == "amodal" or meshing.ue_body:
+        track = _track_enu(ue_track_latlon_deg, ref)
+        objects, extra = _complete(objects, perception, rng, site, ue_xyz, track, meshing, notes)
     gv, gf = ground_plane(bs.heading_deg)
     timings["meshing"] = time.perf_counter() - t0
     if not perception.instances:
@@ -238,6 +240,8 @@ def build_twin(
         "ue_match_distance_m": None if not np.isfinite(ue_dist) else ue_dist,
         "mesh_config": dataclasses.asdict(meshing),
     }
+    if extra is not None:
+        info["completion"] = extra
     return DigitalTwin(
         objects=tuple(objects),
         ground=ReconstructedMesh(gv, gf, "plane"),
@@ -249,6 +253,68 @@ def build_twin(
         ue_object_id=ue_id,
         info=info,
     )
+
+
+def _locate_ue(
+    points: dict[int, NDArray], ue_xyz: NDArray, camera: Camera, notes: list[str]
+) -> tuple[int | None, float]:
+    """:func:`identify_ue` within the camera's view; appends to ``notes`` when the UE is not seen.
+
+    Returns (instance id or None, match distance [m]).
+    """
+    ue_id, ue_dist = identify_ue(points, ue_xyz, camera.pose.position_m)
+    uv, front = camera.project(ue_xyz[None])
+    in_view = bool(front[0] and in_image(uv, camera.intrinsics)[0])
+    if not in_view:
+        notes.append("the UE's GPS fix is outside the camera's view: UE not seen")
+        ue_id = None
+    elif ue_id is None:
+        notes.append(
+            f"no visible object within {UE_MATCH_RADIUS_M} m of the UE's GPS fix: UE not seen "
+            "(occluded or not segmented)"
+        )
+    return ue_id, ue_dist
+
+
+def _track_enu(track_latlon_deg: ArrayLike | None, ref_deg: NDArray) -> NDArray | None:
+    """GPS fixes (k, 2) [deg] -> ENU (k, 3) [m] about the reference (2,) [deg]; None stays."""
+    if track_latlon_deg is None:
+        return None
+    ll = np.asarray(track_latlon_deg, dtype=np.float64).reshape(-1, 2)
+    return latlon_to_enu(ll[:, 0], ll[:, 1], ref_deg[0], ref_deg[1])
+
+
+def _complete(
+    objects: list[TwinObject],
+    perception: PerceptionResult,
+    range_m: NDArray,
+    site: Site,
+    ue_xyz: NDArray,
+    track_m: NDArray | None,
+    meshing: MeshingConfig,
+    notes: list[str],
+) -> tuple[list[TwinObject], dict]:
+    """Amodal completion and the UE body (:mod:`meshtwin.reconstruct.completion`).
+
+    Parameters: the twin's objects, the perception, its range image (H, W) [m], the site, the
+    UE antenna (3,) ENU [m], the UE's fixes (k, 3) ENU [m] or None, the meshing config; the notes
+    of the build are appended to. Returns the objects and ``info["completion"]``.
+    """
+    extra: dict = {"mode": meshing.completion, "completed": [], "ue_body": None}
+    if meshing.completion == "amodal":
+        keep_out = np.stack([ue_xyz, site.bs.position_m, site.camera.pose.position_m])
+        objects, extra["completed"], dropped = completion.complete_objects(
+            objects, perception.instance_id, range_m, site.camera, site.bs, keep_out
+        )
+        notes.extend(dropped)
+    if meshing.ue_body:
+        next_id = max((o.object_id for o in objects), default=0) + 1
+        body, body_notes, details = completion.ue_body_object(ue_xyz, next_id, site.bs, track_m)
+        notes.extend(body_notes)
+        if body is not None:
+            objects = [*objects, body]
+            extra["ue_body"] = {"name": body.name, "object_id": body.object_id, **details}
+    return objects, extra
 
 
 def range_image(perception: PerceptionResult, camera: Camera) -> NDArray:

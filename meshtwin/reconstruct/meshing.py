@@ -29,6 +29,7 @@ from meshtwin.reconstruct import _o3d
 
 __all__ = [
     "CLASS_THICKNESS_M",
+    "COMPLETION_MODES",
     "MeshingConfig",
     "ReconstructedMesh",
     "grid_triangulate",
@@ -68,6 +69,9 @@ GRID_OVERSAMPLING = 4.0
 #: Classes that become vertical cylinders when their mask is thin.
 CYLINDER_CLASSES = frozenset({"pole", "tree", "person"})
 
+#: Values of :attr:`MeshingConfig.completion`.
+COMPLETION_MODES = ("visible", "amodal")
+
 
 @dataclasses.dataclass(frozen=True)
 class MeshingConfig:
@@ -97,6 +101,13 @@ class MeshingConfig:
         become class-prior primitives.
     min_pixels : int
         Objects with fewer pixels are not meshed (skipped and counted).
+    completion : {"visible", "amodal"}
+        ``"visible"`` (default): the meshes of the visible surfaces only. ``"amodal"``: vehicles,
+        buildings and trees completed from class priors (:mod:`meshtwin.reconstruct.completion`);
+        their visible meshes stay on the objects (``TwinObject.visible_mesh``).
+    ue_body : bool
+        Add the UE's own car, a car-sized box below the UE antenna, to the twin and its radio
+        scene (:func:`meshtwin.reconstruct.completion.ue_body_object`). Default False.
     """
 
     method: str = "grid"
@@ -107,10 +118,17 @@ class MeshingConfig:
     solid: bool = False
     thin_width_px: float = 6.0
     min_pixels: int = 12
+    completion: str = "visible"
+    ue_body: bool = False
 
     def __post_init__(self) -> None:
         if self.method not in ("grid", "box"):
             raise ValueError(f"MeshingConfig.method must be 'grid' or 'box', got {self.method!r}")
+        if self.completion not in COMPLETION_MODES:
+            raise ValueError(
+                f"MeshingConfig.completion must be one of {COMPLETION_MODES}, "
+                f"got {self.completion!r}"
+            )
         if not self.rel_jump > 0:
             raise ValueError("MeshingConfig.rel_jump must be positive")
         if int(self.triangle_budget) < 4:
@@ -130,7 +148,9 @@ class ReconstructedMesh:
     vertices_m : ndarray, shape (n, 3) [m], ENU
     faces : ndarray, shape (m, 3), int
     method : str
-        ``"grid"``, ``"grid+solid"``, ``"cylinder"`` or ``"box"`` (``"plane"`` for the ground).
+        ``"grid"``, ``"grid+solid"``, ``"cylinder"`` or ``"box"`` (``"plane"`` for the ground);
+        amodal completion: ``"amodal_box"``, ``"amodal_facade"``, ``"amodal_tree"``, and
+        ``"ue_body"`` for the UE's own car.
     """
 
     vertices_m: NDArray
