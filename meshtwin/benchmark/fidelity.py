@@ -377,10 +377,36 @@ def _true_world(ctx: FidelityContext, rows: NDArray) -> NDArray:
     return rank_beams(true_world_powers(ctx, rows))
 
 
-register_row("oracle")(lambda ctx, rows: mesh_twin_rankings(ctx, rows, "oracle"))
-register_row("oracle+site")(lambda ctx, rows: mesh_twin_rankings(ctx, rows, "oracle", site=True))
-register_row("noisy_mild")(
-    lambda ctx, rows: mesh_twin_rankings(ctx, rows, "noisy", ctx.settings.noise)
+def _meshing(**kw):
+    from meshtwin.reconstruct.meshing import MeshingConfig
+
+    return MeshingConfig(**kw)
+
+
+#: The completion steps of the ladder: (row suffix, site twin, MeshingConfig fields).
+COMPLETION_STEPS = (
+    ("", False, {}),
+    ("+site", True, {}),
+    ("+amodal", False, {"completion": "amodal"}),
+    ("+amodal+ue_body", False, {"completion": "amodal", "ue_body": True}),
+    ("+site+amodal+ue_body", True, {"completion": "amodal", "ue_body": True}),
+)
+
+
+def _completion_row(perception: str, site: bool, fields: dict):
+    def row(ctx: FidelityContext, rows: NDArray) -> NDArray:
+        noise = ctx.settings.noise
+        meshing = _meshing(**fields) if fields else None
+        return mesh_twin_rankings(ctx, rows, perception, noise, site=site, meshing=meshing)
+
+    return row
+
+
+for _suffix, _site, _fields in COMPLETION_STEPS:
+    register_row(f"oracle{_suffix}")(_completion_row("oracle", _site, _fields))
+register_row("noisy_mild")(_completion_row("noisy", False, {}))
+register_row("noisy_mild+all")(
+    _completion_row("noisy", True, {"completion": "amodal", "ue_body": True})
 )
 
 
