@@ -103,6 +103,9 @@ class TracedPaths:
         Index into the scene's object list of the object hit at each bounce, -1 for none.
     coefficients : ndarray, shape (num_antennas, num_paths), complex, optional
         Per-element, per-path coefficients (``channel`` is their sum over paths).
+    vertices_m : ndarray, shape (num_paths, max_depth, 3), optional
+        Interaction points of each path in world ENU [m], in order from the UE (transmitter) to
+        the BS; rows where :attr:`interactions` is 0 are padding (no interaction).
     """
 
     channel: NDArray
@@ -113,6 +116,17 @@ class TracedPaths:
     interactions: NDArray
     objects: NDArray
     coefficients: NDArray | None = None
+    vertices_m: NDArray | None = None
+
+    def path_vertices(self) -> tuple[NDArray, ...]:
+        """Each path's interaction points, UE to BS: a tuple of (k_i, 3) arrays [m] (k_i = 0 for
+        the line of sight); empty arrays for every path when the vertices are unknown."""
+        if self.vertices_m is None:
+            return tuple(np.zeros((0, 3)) for _ in range(self.num_paths))
+        used = self.interactions != INTERACTION_NONE
+        return tuple(
+            np.asarray(v[u], dtype=np.float64) for v, u in zip(self.vertices_m, used, strict=True)
+        )
 
     @property
     def is_los(self) -> NDArray:
@@ -307,20 +321,23 @@ def trace(
     depth = int(config.max_depth)
     inter = paths.interactions.numpy().reshape(max(depth, 1), -1)[:, valid].T.astype(np.int64)
     objs = paths.objects.numpy().reshape(max(depth, 1), -1)[:, valid].T.astype(np.int64)
+    verts = _vertices(paths, depth, valid)
     keep = _unique_specular(tau, phi, theta, inter, np.abs(coeff[0]) ** 2)
-    coeff, tau, phi, theta, inter, objs = (
+    coeff, tau, phi, theta, inter, objs, verts = (
         coeff[:, keep],
         tau[keep],
         phi[keep],
         theta[keep],
         inter[keep],
         objs[keep],
+        verts[keep].astype(np.float64),
     )
     obj_index = rts.object_index(objs)
     obj_index[inter == INTERACTION_NONE] = -1
     if depth == 0:
         inter = inter[:, :0]
         obj_index = obj_index[:, :0]
+        verts = verts[:, :0]
     azimuth = (phi - np.degrees(yaw) + 180.0) % 360.0 - 180.0
     return TracedPaths(
         channel=coeff.sum(axis=1),
@@ -331,7 +348,18 @@ def trace(
         interactions=inter,
         objects=obj_index,
         coefficients=coeff,
+        vertices_m=verts,
     )
+
+
+def _vertices(paths, depth: int, valid: NDArray) -> NDArray:
+    """Sionna's ``paths.vertices`` as (num_valid_paths, max(depth, 1), 3) [m]; zeros when the
+    solver gives none (depth 0)."""
+    v = np.asarray(paths.vertices.numpy(), dtype=np.float64)
+    n = int(valid.size)
+    if v.size != max(depth, 1) * n * 3:
+        return np.zeros((int(valid.sum()), max(depth, 1), 3))
+    return v.reshape(max(depth, 1), n, 3)[:, valid].transpose(1, 0, 2)
 
 
 #: Specular paths closer than this in delay [s] and angle [deg] are one physical path.

@@ -1,7 +1,10 @@
 """Simulate a saved twin at its UE position and write the result; plot angular profiles.
 
 What ``meshtwin simulate`` runs, with typed arguments: :func:`simulate_saved_twin` computes,
-:func:`write_simulation` writes ``result.json``, ``result.npz`` and ``profile.png``.
+:func:`write_simulation` writes ``result.json``, ``result.npz`` and ``profile.png``, and
+:func:`read_simulation` reads a result folder back. Path interaction points are in
+``result.json`` (each path's ``vertices_m``, a list of [x, y, z] ENU [m] from the UE to the BS)
+and in ``result.npz`` (``path_vertices_m`` (sum k_i, 3) stacked, ``path_num_vertices`` (paths,)).
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ __all__ = [
     "SimulationRun",
     "make_simulator",
     "plot_profile",
+    "read_simulation",
     "simulate_saved_twin",
     "write_simulation",
 ]
@@ -198,6 +202,7 @@ def write_simulation(run: SimulationRun, out_dir: str | os.PathLike[str]) -> dic
             path_azimuth_deg=result.path_azimuth_deg,
             path_power=result.path_power,
             path_delay_s=result.path_delay_s,
+            **_vertex_arrays(result),
         )
     plot_profile(
         out / "profile.png",
@@ -205,3 +210,58 @@ def write_simulation(run: SimulationRun, out_dir: str | os.PathLike[str]) -> dic
         f"{run.twin_dir}: best L2 beam {d['best_l2_beam']}, L1 beam {d['best_l1_beam']}",
     )
     return d
+
+
+def _vertex_arrays(result: SimulationResult) -> dict:
+    """``path_vertices_m`` (all paths' vertices stacked, (sum k_i, 3) [m]) and
+    ``path_num_vertices`` ((num_paths,) int: k_i), or nothing without vertices."""
+    if result.path_vertices_m is None:
+        return {}
+    verts = [np.asarray(v, dtype=np.float64).reshape(-1, 3) for v in result.path_vertices_m]
+    return {
+        "path_vertices_m": np.concatenate(verts) if verts else np.zeros((0, 3)),
+        "path_num_vertices": np.array([len(v) for v in verts], dtype=np.int64),
+    }
+
+
+def read_simulation(sim_dir: str | os.PathLike[str]) -> SimulationResult:
+    """Read the result that :func:`write_simulation` wrote into a folder.
+
+    Parameters
+    ----------
+    sim_dir : str or PathLike
+        Folder with ``result.json`` (and ``result.npz``, whose path vertices are used when
+        ``result.json`` lacks them).
+
+    Returns
+    -------
+    SimulationResult
+        ``path_vertices_m`` is None for results written before vertices were recorded.
+
+    Raises
+    ------
+    FileNotFoundError
+        No ``result.json`` in the folder.
+    ValueError
+        ``result.json`` is not a simulation result.
+    """
+    from meshtwin.propagation.base import SimulationResult
+
+    root = Path(sim_dir)
+    path = root / "result.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{root}: not a simulation folder (no result.json)")
+    try:
+        result = SimulationResult.from_dict(json.loads(path.read_text(encoding="utf-8")))
+    except (KeyError, TypeError, json.JSONDecodeError) as err:
+        raise ValueError(f"{path}: not a meshtwin simulation result ({err})") from None
+    npz = root / "result.npz"
+    if result.path_vertices_m is None and npz.is_file():
+        with np.load(npz) as z:
+            if "path_num_vertices" in z.files:
+                counts = z["path_num_vertices"]
+                if counts.size == result.num_paths:
+                    parts = np.split(z["path_vertices_m"], np.cumsum(counts)[:-1])
+                    parts = parts if result.num_paths else []
+                    result = dataclasses.replace(result, path_vertices_m=tuple(parts))
+    return result

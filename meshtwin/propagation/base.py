@@ -44,6 +44,10 @@ class SimulationResult:
         Name of the (first) twin object each path interacts with; ``""`` for line of sight.
     mode : str
         ``"point"`` or ``"mesh"``.
+    path_vertices_m : tuple of ndarray, shape (k_i, 3), optional
+        The interaction points of each path in world ENU [m], in order from the UE to the BS
+        (k_i = 0 for the line of sight; one point per bounce, the reflector for a point-mode
+        path). None when the simulator did not record them (results written before they were).
     """
 
     profile: NDArray
@@ -55,6 +59,14 @@ class SimulationResult:
     path_kind: tuple[str, ...]
     path_object: tuple[str, ...]
     mode: str
+    path_vertices_m: tuple[NDArray, ...] | None = None
+
+    def __post_init__(self) -> None:
+        v = self.path_vertices_m
+        if v is not None and len(v) != self.path_power.size:
+            raise ValueError(
+                f"path_vertices_m has {len(v)} entries for {self.path_power.size} paths"
+            )
 
     @property
     def num_paths(self) -> int:
@@ -62,8 +74,9 @@ class SimulationResult:
         return int(self.path_power.size)
 
     def to_dict(self) -> dict:
-        """JSON-ready content (lists)."""
-        return {
+        """JSON-ready content (lists); each path has ``vertices_m`` (a list of [x, y, z] [m], UE
+        to BS) when the vertices are known."""
+        d = {
             "mode": self.mode,
             "angle_grid_deg": angle_grid_deg().tolist(),
             "profile": self.profile.tolist(),
@@ -89,6 +102,31 @@ class SimulationResult:
                 )
             ],
         }
+        if self.path_vertices_m is not None:
+            for path, v in zip(d["paths"], self.path_vertices_m, strict=True):
+                path["vertices_m"] = np.asarray(v, dtype=np.float64).reshape(-1, 3).tolist()
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> SimulationResult:
+        """The result :meth:`to_dict` describes (``result.json`` files without path vertices
+        give ``path_vertices_m=None``)."""
+        paths = d.get("paths", [])
+        verts = None
+        if paths and all("vertices_m" in p for p in paths):
+            verts = tuple(np.reshape(np.asarray(p["vertices_m"], float), (-1, 3)) for p in paths)
+        return cls(
+            profile=np.asarray(d["profile"], dtype=np.float64),
+            l2_powers=np.asarray(d["l2_powers"], dtype=np.float64),
+            l1_powers=np.asarray(d["l1_powers"], dtype=np.float64),
+            path_azimuth_deg=np.array([p["azimuth_deg"] for p in paths], dtype=np.float64),
+            path_power=np.array([p["power"] for p in paths], dtype=np.float64),
+            path_delay_s=np.array([p["delay_s"] for p in paths], dtype=np.float64),
+            path_kind=tuple(p["kind"] for p in paths),
+            path_object=tuple(p["object"] for p in paths),
+            mode=d["mode"],
+            path_vertices_m=verts,
+        )
 
 
 def receiver_response(

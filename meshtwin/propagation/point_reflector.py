@@ -188,6 +188,7 @@ def simulate_point(
     d_ue = np.linalg.norm(ue_bs)
     d_i = np.linalg.norm(refl - ue_bs, axis=-1) + np.linalg.norm(refl, axis=-1)
     names = [o.name for o in twin.objects if o.reflector is not None]
+    world = [o.reflector.position_m for o in twin.objects if o.reflector is not None]
     return SimulationResult(
         profile=profile,
         l2_powers=profile_to_beam_powers(profile, l2_patterns),
@@ -198,4 +199,6 @@ def simulate_point(
         path_kind=("LoS",) + ("P",) * len(names),
         path_object=("",) + tuple(names),
         mode="point",
+        path_vertices_m=(np.zeros((0, 3)),)
+        + tuple(np.asarray(p, dtype=np.float64).reshape(1, 3) for p in world),
     )

@@ -158,4 +158,5 @@ class MeshSimulator:
             path_kind=tuple(_rt.path_kind(f) for f in paths.interactions),
             path_object=tuple(first),
             mode="mesh",
+            path_vertices_m=paths.path_vertices(),
         )
