@@ -2,9 +2,10 @@
 
 Each command module (:mod:`~meshtwin.cli.selfcheck`, :mod:`~meshtwin.cli.synth`,
 :mod:`~meshtwin.cli.build`, :mod:`~meshtwin.cli.build_site`, :mod:`~meshtwin.cli.simulate`,
-:mod:`~meshtwin.cli.adapt`, :mod:`~meshtwin.cli.demo`) has ``add_parser(subparsers)``, which
-declares the command and its options, and ``run(args) -> int``, which converts the parsed
-arguments into typed values, calls the library and prints. Options several commands share are
+:mod:`~meshtwin.cli.view`, :mod:`~meshtwin.cli.adapt`, :mod:`~meshtwin.cli.demo`) has
+``add_parser(subparsers)``, which declares the command and its options, and
+``run(args) -> int``, which converts the parsed arguments into typed values, calls the library
+and prints. Options several commands share are
 parent parsers in :mod:`meshtwin.cli._common`. Library modules never import this package.
 """
 
@@ -14,13 +15,13 @@ import argparse
 from collections.abc import Sequence
 
 import meshtwin
-from meshtwin.cli import adapt, build, build_site, demo, selfcheck, simulate, synth
+from meshtwin.cli import adapt, build, build_site, demo, selfcheck, simulate, synth, view
 from meshtwin.cli._common import HelpFormatter
 
 __all__ = ["COMMANDS", "build_parser", "main"]
 
 #: The command modules, in the order ``meshtwin --help`` lists them.
-COMMANDS = (selfcheck, synth, build, build_site, simulate, adapt, demo)
+COMMANDS = (selfcheck, synth, build, build_site, simulate, view, adapt, demo)
 
 _DESCRIPTION = """\
 meshtwin builds a radio digital twin of a mmWave base station's surroundings from one camera
@@ -34,6 +35,7 @@ a typical session:
   meshtwin build data/synth31 --index 12 --out runs/twin
   meshtwin build-site data/synth31 --before 12 --out runs/site
   meshtwin simulate runs/twin --mode mesh --out runs/sim
+  meshtwin view runs/twin --sim runs/sim --out runs/view
   meshtwin adapt data/synth31 --calibration 30 --out runs/adapt
 
 Run 'meshtwin COMMAND --help' for the options of a command.

@@ -7,6 +7,8 @@ matplotlib is reached through :mod:`meshtwin._plot`.
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -329,7 +331,7 @@ def draw_top(twin, paths, extent: Extent, result_note: str = "") -> object:
     ax.set_xlabel("east [m]")
     ax.set_ylabel("north [m]")
     ax.grid(alpha=0.3)
-    _class_legend(ax_tab, classes, handles, loc="lower right")
+    _class_legend(ax_tab, classes, handles, loc="center left")
     n_obj, n_pts, far = clipped_objects(twin, extent)
     if n_pts:
         ax.text(0.01, 0.01, f"outside this view: {n_obj} objects not drawn, {n_pts} points "
@@ -352,7 +354,7 @@ def draw_top(twin, paths, extent: Extent, result_note: str = "") -> object:
 def _near_track(v_xy: NDArray, polys: list[NDArray], tol_m: float) -> bool:
     """Whether any of the points (n, 2) lies within ``tol_m`` of a polyline's segments."""
     for poly in polys:
-        for a, b in zip(poly[:-1], poly[1:], strict=True):
+        for a, b in itertools.pairwise(poly):
             ab = b - a
             t = np.clip(((v_xy - a) @ ab) / max(float(ab @ ab), 1e-12), 0, 1)
             if np.any(np.linalg.norm(v_xy - (a + t[:, None] * ab), axis=1) <= tol_m):
@@ -420,14 +422,14 @@ def draw_side(twin, paths, extent: Extent, tol_m: float = 1.5) -> object:
         poly = p.polyline_m(ue, bs)
         # range is not linear along a segment: sample each one
         t = np.linspace(0, 1, 24)[:, None]
-        dense = np.vstack([a + t * (b - a) for a, b in zip(poly[:-1], poly[1:], strict=True)])
+        dense = np.vstack([a + t * (b - a) for a, b in itertools.pairwise(poly)])
         ax.plot(range_from_bs(twin, dense), dense[:, 2], "-", color=colour, lw=2, zorder=5)
         vr = range_from_bs(twin, p.vertices_m)
         ax.plot(vr, p.vertices_m[:, 2], "o", color=colour, mec="k", ms=5, zorder=6)
         for r, z in zip(vr, p.vertices_m[:, 2], strict=True):
+            box = {"facecolor": "w", "edgecolor": colour, "pad": 1, "lw": 1.2}
             ax.annotate(str(p.rank), (r, z), xytext=(4, 4 + 9 * ((p.rank - 1) % 3)),
-                        textcoords="offset points", fontsize=8, zorder=7,
-                        bbox={"facecolor": "w", "edgecolor": colour, "pad": 1, "lw": 1.2})  # fmt: skip
+                        textcoords="offset points", fontsize=8, zorder=7, bbox=box)  # fmt: skip
     ax.set_xlim(extent.xlim)
     ax.set_ylim(extent.ylim)
     ax.set_xlabel("horizontal range from the BS [m]")

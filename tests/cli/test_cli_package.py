@@ -13,7 +13,7 @@ from meshtwin import cli
 from meshtwin.cli import build_parser, main
 from meshtwin.cli._common import perception_options
 
-NAMES = ["selfcheck", "synth", "build", "build-site", "simulate", "adapt", "demo"]
+NAMES = ["selfcheck", "synth", "build", "build-site", "simulate", "view", "adapt", "demo"]
 
 
 def _subparsers(parser):
