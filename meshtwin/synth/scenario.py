@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import types
 import typing
 from pathlib import Path
@@ -173,6 +174,11 @@ class XMLWorld:
             raise ScenarioError(f"{path}.default_class: unknown class {self.default_class!r}")
         if not self.lanes_m:
             raise ScenarioError(f"{path}.lanes_m: at least one lane is needed")
+        for i, x in enumerate(self.lanes_m):
+            # a lane is a distance in front of the BS along its boresight; one behind it (or at
+            # it) gives the UE no azimuth span to drive across
+            _in(x, MIN_LANE_M, MAX_LANE_M, f"{path}.lanes_m[{i}]")
+        _in(self.street_length_m, 1.0, 5000.0, f"{path}.street_length_m")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -210,8 +216,7 @@ class TrafficSpec:
                 raise ScenarioError(f"{path}.kind_weights[{k!r}]: must be >= 0")
         if sum(self.kind_weights.values()) <= 0:
             raise ScenarioError(f"{path}.kind_weights: at least one weight must be positive")
-        if not 0 < self.speed_mps[0] <= self.speed_mps[1]:
-            raise ScenarioError(f"{path}.speed_mps: expected 0 < min <= max")
+        _speeds(self.speed_mps, f"{path}.speed_mps")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -234,8 +239,7 @@ class UESpec:
     def check(self, path: str) -> None:
         if not self.lanes or min(self.lanes) < 0:
             raise ScenarioError(f"{path}.lanes: expected lane indices >= 0")
-        if not 0 < self.speed_mps[0] <= self.speed_mps[1]:
-            raise ScenarioError(f"{path}.speed_mps: expected 0 < min <= max")
+        _speeds(self.speed_mps, f"{path}.speed_mps")
         _in(self.sample_rate_hz, 0.1, 100.0, f"{path}.sample_rate_hz")
         _in(self.max_azimuth_deg, 5.0, 85.0, f"{path}.max_azimuth_deg")
         if self.azimuth_range_deg is not None:
@@ -292,6 +296,8 @@ class RadioSpec:
             )
         _in(self.max_depth, 0, 6, f"{path}.max_depth")
         _in(self.samples_per_src, 1000, 10_000_000, f"{path}.samples_per_src")
+        _in(self.tx_power_dbm, -30.0, 60.0, f"{path}.tx_power_dbm")
+        _in(self.noise_figure_db, 0.0, 30.0, f"{path}.noise_figure_db")
         _in(self.bandwidth_hz, 1e3, 1e10, f"{path}.bandwidth_hz")
         _in(self.snapshots, 1, 1000, f"{path}.snapshots")
         _in(self.subcarriers, 1, 1024, f"{path}.subcarriers")
@@ -319,6 +325,7 @@ class Scenario:
         if not self.name or not self.name.replace("_", "").replace("-", "").isalnum():
             raise ScenarioError(f"{path}.name: expected letters, digits, '_' or '-'")
         _in(self.num_samples, 1, 1_000_000, f"{path}.num_samples")
+        _in(self.seed, 0, 2**63 - 1, f"{path}.seed")
         if isinstance(self.world, ProceduralWorld):
             bad = [lane for lane in self.ue.lanes if lane >= self.world.num_lanes]
             if bad:
@@ -346,6 +353,20 @@ class Scenario:
         return out
 
 
+#: Bounds of an XML world's lane distances in front of the BS [m].
+MIN_LANE_M, MAX_LANE_M = 1.0, 500.0
+#: Upper bound of a road user's speed [m/s] (250 km/h).
+MAX_SPEED_MPS = 70.0
+
+
+def _speeds(speeds: tuple[float, float], key: str) -> None:
+    lo, hi = speeds
+    if not 0 < lo <= hi <= MAX_SPEED_MPS:
+        raise ScenarioError(
+            f"{key}: expected 0 < min <= max <= {MAX_SPEED_MPS} m/s, got {list(speeds)}"
+        )
+
+
 def _in(value: float, lo: float, hi: float, key: str) -> None:
     if not lo <= value <= hi:
         raise ScenarioError(f"{key}: expected a value in [{lo}, {hi}], got {value!r}")
@@ -369,6 +390,8 @@ def _convert(value: Any, tp: Any, key: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ScenarioError(f"{key}: expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ScenarioError(f"{key}: expected a finite number, got {value!r}")
         return float(value)
     if tp is str:
         if not isinstance(value, str):

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from meshtwin import geometry as geo3
 from meshtwin.geometry import SceneObject
-from meshtwin.synth.scenario import Scenario
+from meshtwin.synth.scenario import Scenario, ScenarioError
 from meshtwin.synth.world import StaticWorld, site_to_world
 
 __all__ = ["PARK_POSITION_M", "PassPlan", "Placement", "dynamic_pool", "pass_plans", "placements"]
@@ -131,7 +131,12 @@ def _plan_one(scenario: Scenario, world: StaticWorld, pool, seq: int, start: int
     az_lo, az_hi = ue.azimuth_span_deg
     y_lo, y_hi = (x_lane * np.tan(np.radians(a)) for a in (az_lo, az_hi))
     step = speed / ue.sample_rate_hz
-    count = int(np.floor((y_hi - y_lo) / step)) + 1
+    count = int(np.floor((y_hi - y_lo) / step)) + 1 if y_hi > y_lo else 0
+    if count < 1:
+        raise ScenarioError(
+            f"{scenario.source or scenario.name}: world.lanes_m[{lane}] = {x_lane} m gives the UE "
+            "no azimuth span to drive across (ue.azimuth_range_deg / ue.max_azimuth_deg)"
+        )
     count = min(count, scenario.num_samples - start)
     movers = [Mover("ue", x_lane, y_lo if direction > 0 else y_hi, direction * speed)]
 
@@ -175,6 +180,11 @@ def pass_plans(scenario: Scenario, world: StaticWorld, pool) -> tuple[PassPlan, 
     """All passes of a scenario, covering samples 0 .. num_samples - 1 in order."""
     plans, start, seq = [], 0, 1
     while start < scenario.num_samples:
+        if seq > scenario.num_samples:  # every pass covers >= 1 sample: never reached
+            raise ScenarioError(
+                f"{scenario.source or scenario.name}: num_samples: the traffic planner made "
+                f"{seq - 1} passes without covering {scenario.num_samples} samples"
+            )
         plan = _plan_one(scenario, world, pool, seq, start)
         plans.append(plan)
         start += plan.count
