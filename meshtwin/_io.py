@@ -1,15 +1,17 @@
-"""Small file helpers shared by every writer: nothing is ever left half-written."""
+"""Small file helpers shared by every writer: nothing is ever left half-written, and nothing but
+the writer's own files is ever replaced."""
 
 from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
-__all__ = ["atomic_write"]
+__all__ = ["atomic_write", "swap_in"]
 
 
 @contextlib.contextmanager
@@ -37,3 +39,37 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO]:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def swap_in(stage: str | os.PathLike[str], final: str | os.PathLike[str]) -> Path:
+    """Move the entries of the folder ``stage`` into ``final``, each replacing its namesake.
+
+    Parameters
+    ----------
+    stage : path-like
+        A fully written temporary folder beside ``final``; removed afterwards.
+    final : path-like
+        The output folder. Missing: ``stage`` is renamed to it (one atomic step). Existing:
+        only the names in ``stage`` are replaced, file by file (a sub-folder as a whole: the new
+        one is renamed in and the previous one removed); any other file in ``final`` is kept.
+
+    Returns
+    -------
+    Path
+        ``final``.
+    """
+    stage, final = Path(stage), Path(final)
+    if not final.exists():
+        os.replace(stage, final)
+        return final
+    for entry in sorted(stage.iterdir()):
+        target = final / entry.name
+        if target.is_dir() and not target.is_symlink():
+            old = Path(tempfile.mkdtemp(prefix=f".{entry.name}.", suffix=".old", dir=final))
+            os.replace(target, old / entry.name)
+            os.replace(entry, target)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(entry, target)
+    stage.rmdir()
+    return final

@@ -33,7 +33,7 @@ import numpy as np
 import trimesh
 from numpy.typing import NDArray
 
-from meshtwin._io import atomic_write
+from meshtwin._io import atomic_write, swap_in
 from meshtwin.camera import BSPose, Camera, CameraIntrinsics, CameraPose
 from meshtwin.classes import CLASS_COLOURS
 from meshtwin.geometry import SceneObject
@@ -256,21 +256,14 @@ class DigitalTwin:
         }
 
     def save(self, folder: str | os.PathLike[str]) -> Path:
-        """Write every export into ``folder`` (replaced as a whole, never half-written)."""
+        """Write every export into ``folder`` (never half-written; only the twin's own files are
+        replaced, any other file in an existing ``folder`` is kept)."""
         final = Path(folder)
         final.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", dir=final.parent))
         try:
             self._write(tmp)
-            if final.exists():
-                old = final.with_name(f".{final.name}.old")
-                if old.exists():
-                    shutil.rmtree(old)
-                os.replace(final, old)
-                os.replace(tmp, final)
-                shutil.rmtree(old)
-            else:
-                os.replace(tmp, final)
+            swap_in(tmp, final)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise

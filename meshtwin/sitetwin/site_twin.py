@@ -4,7 +4,7 @@ A :class:`SiteTwin` holds the static frame of :mod:`meshtwin.sitetwin.fusion`, t
 meshed from it by :func:`meshtwin.reconstruct.build.build_twin` (ground, buildings, trees, poles,
 signs, parked vehicles) as a :class:`meshtwin.twin.DigitalTwin` without a UE, the
 :class:`meshtwin.data.site.Site` it was built for and its provenance (the frames used). It saves
-into one folder, replaced as a whole (written to a temporary folder, then renamed):
+into one folder (written to a temporary folder, then renamed in; only its own files replaced):
 
 =========================  =====================================================================
 ``site_twin.json``         format ``meshtwin-site-twin/1``: the site, the frames used, the
@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from meshtwin._io import atomic_write
+from meshtwin._io import atomic_write, swap_in
 from meshtwin.data.site import Site, site_from_dict
 from meshtwin.gps import enu_to_latlon
 from meshtwin.perception.base import PerceptionResult
@@ -101,7 +101,7 @@ class SiteTwin:
     # --- files --------------------------------------------------------------------------------
 
     def save(self, folder: str | os.PathLike[str]) -> Path:
-        """Write the site twin into ``folder`` (replaced as a whole, never half-written)."""
+        """Write the site twin into ``folder`` (never half-written; only its own files replaced)."""
         final = Path(folder)
         final.parent.mkdir(parents=True, exist_ok=True)
         stage = Path(tempfile.mkdtemp(prefix=f".{final.name}.", dir=final.parent))
@@ -123,7 +123,7 @@ class SiteTwin:
                 json.dump(meta, f, indent=1, default=_json_default)
             with atomic_write(stage / "static.npz", "wb") as f:
                 np.savez_compressed(f, **self.static.arrays())
-            _swap_in(stage, final)
+            swap_in(stage, final)
         except BaseException:
             shutil.rmtree(stage, ignore_errors=True)
             raise
@@ -151,19 +151,6 @@ class SiteTwin:
             )
         site = site_from_dict(d["site"], source=f"{path}: site")
         return cls(DigitalTwin.load(root), static, site, d["provenance"])
-
-
-def _swap_in(stage: Path, final: Path) -> None:
-    """Rename ``stage`` to ``final``, replacing (then removing) a previous ``final``."""
-    if not final.exists():
-        os.replace(stage, final)
-        return
-    old = final.with_name(f".{final.name}.old")
-    if old.exists():
-        shutil.rmtree(old)
-    os.replace(final, old)
-    os.replace(stage, final)
-    shutil.rmtree(old)
 
 
 def _json_default(obj):
