@@ -122,6 +122,22 @@ class SimulationRun:
         return d
 
 
+def _check_ue(twin, twin_dir) -> None:
+    """Refuse a twin whose UE position is not finite or more than 2 km from the BS."""
+    from meshtwin.workflows import MAX_UE_DISTANCE_M, BuildError
+
+    where = f"{Path(twin_dir) / 'twin.json'}: ue.position_m"
+    ue = np.asarray(twin.ue_position_m, dtype=np.float64)
+    if ue.shape != (3,) or not np.all(np.isfinite(ue)):
+        raise BuildError(f"{where}: {ue.tolist()} is not a finite position")
+    distance = float(np.hypot(*twin.ue_position_bs[:2]))
+    if not distance <= MAX_UE_DISTANCE_M:
+        raise BuildError(
+            f"{where}: the UE is {distance:.0f} m from the BS; at most "
+            f"{MAX_UE_DISTANCE_M:.0f} m is accepted"
+        )
+
+
 def simulate_saved_twin(
     twin_dir: str | os.PathLike[str],
     *,
@@ -159,6 +175,7 @@ def simulate_saved_twin(
     from meshtwin.workflows import codebooks_of_twin
 
     twin = DigitalTwin.load(twin_dir)
+    _check_ue(twin, twin_dir)
     l2, l1 = codebooks_of_twin(twin, site_file)
     t0 = time.perf_counter()
     result = make_simulator(mode, twin, l2, l1, max_depth)()

@@ -22,11 +22,13 @@ if TYPE_CHECKING:
     from meshtwin.twin import DigitalTwin
 
 __all__ = [
+    "MAX_UE_DISTANCE_M",
     "BuildError",
     "BuildInputs",
     "BuiltTwin",
     "OnnxModelFiles",
     "build_and_save",
+    "check_ue_fix",
     "codebooks_of_twin",
     "perceive",
     "read_image",
@@ -110,6 +112,51 @@ class BuiltTwin:
     summary: dict
     warnings: tuple[str, ...]
     timings_s: dict
+
+
+#: Farthest a UE GPS fix may be from the BS [m]; mmWave links reach a few hundred metres.
+MAX_UE_DISTANCE_M = 2000.0
+
+
+def check_ue_fix(latlon_deg, site: Site, where: str) -> NDArray:
+    """Refuse a UE GPS fix that is not finite or lies more than 2 km from the BS.
+
+    Parameters
+    ----------
+    latlon_deg : array_like, shape (2,)
+        The UE fix (latitude, longitude) [deg].
+    site : Site
+        The site whose BS the fix is measured from.
+    where : str
+        What to name in the error (an option or a file).
+
+    Returns
+    -------
+    ndarray, shape (2,)
+        The fix as float64.
+
+    Raises
+    ------
+    BuildError
+        Not finite, or farther than :data:`MAX_UE_DISTANCE_M` from the BS.
+    """
+    from meshtwin.gps import latlon_to_enu
+
+    fix = np.asarray(latlon_deg, dtype=np.float64).reshape(-1)
+    if fix.size != 2 or not np.all(np.isfinite(fix)):
+        raise BuildError(f"{where}: UE GPS fix {fix.tolist()} is not a finite LAT,LON")
+    bs_lat, bs_lon = site.bs_latlon_deg
+    try:
+        enu = latlon_to_enu(fix[0], fix[1], bs_lat, bs_lon)
+    except ValueError as err:
+        raise BuildError(f"{where}: UE GPS fix {fix.tolist()}: {err}") from None
+    distance = float(np.hypot(*np.asarray(enu).reshape(-1)[:2]))
+    if not distance <= MAX_UE_DISTANCE_M:
+        raise BuildError(
+            f"{where}: UE GPS fix {fix.tolist()} is {distance:.0f} m from the BS "
+            f"({bs_lat}, {bs_lon}); at most {MAX_UE_DISTANCE_M:.0f} m is accepted"
+        )
+    return fix
 
 
 def read_image(path: str | Path, site: Site) -> NDArray:
@@ -234,6 +281,7 @@ def _perceive_photo(
             "sample; a single photo needs --perception onnx"
         )
     site = load_site(site_file)
+    check_ue_fix(ue_gps, site, "--ue-gps")
     rgb = read_image(image, site)
     t1 = time.perf_counter()
     result = _onnx_perception(models, site).run(rgb)
@@ -292,6 +340,9 @@ def _perceive_sample(
         )
     row = int(rows[0])
     sample = ds[row]
+    check_ue_fix(
+        np.asarray(sample.ue_latlon_deg).reshape(-1, 2)[-1], ds.site, f"{dataset}: index {index}"
+    )
     rgb = read_image(sample.image_path, ds.site)
     t1 = time.perf_counter()
     backend = perception or "oracle"
@@ -326,8 +377,8 @@ def build_and_save(
     inputs : BuildInputs
         From :func:`perceive`.
     out_dir : str or PathLike
-        Folder to write (replaced as a whole): ``twin.json``, ``twin.glb``, ``points.npz``,
-        ``meshes/*.ply`` and ``sionna/scene.xml``.
+        Folder to write ``twin.json``, ``twin.glb``, ``points.npz``, ``meshes/*.ply`` and
+        ``sionna/scene.xml`` into (only these are replaced; other files there are kept).
     meshing : meshtwin.reconstruct.meshing.MeshingConfig, optional
         Meshing method, solids and triangle budget; default the builder's.
 

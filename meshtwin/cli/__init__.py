@@ -11,11 +11,12 @@ parent parsers in :mod:`meshtwin.cli._common`. Library modules never import this
 from __future__ import annotations
 
 import argparse
+import sys
 from collections.abc import Sequence
 
 import meshtwin
 from meshtwin.cli import adapt, build, build_site, demo, selfcheck, simulate, synth
-from meshtwin.cli._common import HelpFormatter
+from meshtwin.cli._common import HelpFormatter, OneLineErrorParser
 
 __all__ = ["COMMANDS", "build_parser", "main"]
 
@@ -49,17 +50,40 @@ def build_parser() -> argparse.ArgumentParser:
         Its namespace has ``command`` (the command's name, None without one) and ``func``
         (the command's ``run``).
     """
-    parser = argparse.ArgumentParser(
+    parser = OneLineErrorParser(
         prog="meshtwin",
         description=_DESCRIPTION,
         epilog=_EPILOG,
         formatter_class=HelpFormatter,
     )
     parser.add_argument("--version", action="version", version=f"meshtwin {meshtwin.__version__}")
+    parser.add_argument(
+        "--debug",
+        action="store_true",
+        help="on bad input, show the Python traceback instead of the one-line error",
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", title="commands")
     for command in COMMANDS:
         command.add_parser(sub)
     return parser
+
+
+def _input_error_types() -> tuple[type[BaseException], ...]:
+    """The exceptions that mean bad input (printed on one line), not a programming error.
+
+    The project's own errors all derive from ValueError; OSError covers FileNotFoundError,
+    PermissionError and the other file errors of reading the inputs or writing --out.
+    """
+    return (ValueError, OSError)
+
+
+def _one_line(err: BaseException) -> str:
+    """``err`` as one line: ``FILE: reason`` for a file error, newlines folded otherwise."""
+    if isinstance(err, OSError) and err.filename is not None:
+        text = f"{err.filename}: {err.strerror or err}"
+    else:
+        text = str(err) or type(err).__name__
+    return "; ".join(part.strip() for part in text.splitlines() if part.strip())
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -74,11 +98,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     -------
     int
         The process exit status (0 success, 1 a failed self-check, 2 bad input, 130
-        interrupted); argparse exits with 2 on a malformed command line.
+        interrupted); argparse exits with 2 on a malformed command line. Bad input (a
+        ValueError, such as the project's own errors, or an OSError) is printed as one line
+        ``meshtwin COMMAND: FILE or OPTION: reason`` on stderr; with ``--debug`` it is re-raised
+        to show the traceback. Any other exception is a bug and always propagates.
     """
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
         return 0
-    return int(args.func(args))
+    try:
+        return int(args.func(args))
+    except _input_error_types() as err:
+        if args.debug:
+            raise
+        print(f"meshtwin {args.command}: {_one_line(err)}", file=sys.stderr)
+        return 2

@@ -13,6 +13,8 @@ from collections.abc import Sequence
 
 __all__ = [
     "HelpFormatter",
+    "OneLineErrorParser",
+    "non_negative_int",
     "onnx_model_options",
     "out_option",
     "parse_latlon",
@@ -39,6 +41,13 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
                 self._action_max_length = max(self._action_max_length, width)
 
 
+class OneLineErrorParser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line: ``PROG: reason (see PROG --help)``."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: {message} (see '{self.prog} --help')\n")
+
+
 def _parent(title: str | None = None) -> tuple[argparse.ArgumentParser, argparse._ActionsContainer]:
     parser = argparse.ArgumentParser(add_help=False)
     return parser, (parser.add_argument_group(title) if title else parser)
@@ -53,6 +62,17 @@ def parse_latlon(text: str) -> tuple[float, float]:
             f"expected LAT,LON in degrees (e.g. 33.4203,-111.9291), got {text!r}"
         ) from None
     return lat, lon
+
+
+def non_negative_int(text: str) -> int:
+    """An integer >= 0 (a seed); an argparse ``type``."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return value
 
 
 def out_option(help: str, *, default: str | None = None) -> argparse.ArgumentParser:
@@ -80,7 +100,7 @@ def seed_option(
 ) -> argparse.ArgumentParser:
     """``--seed S``, an integer; ``group`` as for :func:`site_option`."""
     parser, container = _parent(group)
-    container.add_argument("--seed", type=int, default=default, metavar="S", help=help)
+    container.add_argument("--seed", type=non_negative_int, default=default, metavar="S", help=help)
     return parser
 
 

@@ -13,6 +13,7 @@ from meshtwin.cli._common import (
     seed_option,
     simulator_options,
 )
+from meshtwin.cli._outdir import check_out, force_option
 
 if TYPE_CHECKING:
     from meshtwin.adapt_run import AdaptationRun
@@ -51,7 +52,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         epilog=_EPILOG,
         formatter_class=HelpFormatter,
         parents=[
-            out_option("folder for the fit (created)"),
+            out_option(
+                "folder for the fit: created, or an earlier fit whose files are replaced "
+                "(other files kept); another non-empty folder needs --force"
+            ),
+            force_option(),
             simulator_options(),
             perception_options(
                 ["oracle", "noisy"],
@@ -131,29 +136,24 @@ def _report(fitted: AdaptationRun) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Fit on the calibration samples, write the fit and print one line on it."""
-    from meshtwin.adapt.linear import CalibrationError
     from meshtwin.adapt_run import fit_adaptation
-    from meshtwin.workflows import BuildError
 
-    try:
-        fitted = fit_adaptation(
-            args.dataset,
-            args.out,
-            calibration=args.calibration,
-            mode=args.mode,
-            method=args.method,
-            solver=args.solver,
-            epochs=args.epochs,
-            iterations=args.iterations,
-            samples_per_src=args.samples_per_src,
-            max_depth=args.max_depth,
-            perception=args.perception,
-            noise=args.noise,
-            seed=args.seed,
-        )
-    except (BuildError, CalibrationError, FileNotFoundError, ValueError) as err:
-        print(f"meshtwin adapt: {err}", file=sys.stderr)
-        return 2
+    check_out(args.out, "adapt", force=args.force)
+    fitted = fit_adaptation(
+        args.dataset,
+        args.out,
+        calibration=args.calibration,
+        mode=args.mode,
+        method=args.method,
+        solver=args.solver,
+        epochs=args.epochs,
+        iterations=args.iterations,
+        samples_per_src=args.samples_per_src,
+        max_depth=args.max_depth,
+        perception=args.perception,
+        noise=args.noise,
+        seed=args.seed,
+    )
     print(f"meshtwin adapt: {_report(fitted)}")
     if fitted.skipped:
         print(

@@ -14,6 +14,7 @@ from meshtwin.cli._common import (
     seed_option,
     site_option,
 )
+from meshtwin.cli._outdir import check_out, force_option
 
 __all__ = ["add_parser", "run"]
 
@@ -76,7 +77,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                 "default DATASET_DIR/site.json",
                 group=_INPUT,
             ),
-            out_option("folder to write the twin to (replaced as a whole)"),
+            out_option(
+                "folder to write the twin to: created, or an earlier twin whose files are "
+                "replaced (other files there are kept); another non-empty folder needs --force"
+            ),
+            force_option(),
             perception_options(
                 ["oracle", "noisy", "onnx"],
                 None,
@@ -138,33 +143,30 @@ def run(args: argparse.Namespace) -> int:
     import time
 
     from meshtwin.reconstruct.meshing import MeshingConfig
-    from meshtwin.workflows import BuildError, build_and_save, perceive
+    from meshtwin.workflows import build_and_save, perceive
 
     t0 = time.perf_counter()
-    try:
-        inputs = perceive(
-            dataset=args.dataset,
-            index=args.index,
-            image=args.image,
-            ue_gps=args.ue_gps,
-            site=args.site,
-            perception=args.perception,
-            noise=args.noise,
-            seed=args.seed,
-            models=_models(args),
-        )
-        config = MeshingConfig(
-            method=args.mesh_method, solid=args.solid, triangle_budget=args.triangle_budget
-        )
-        if args.site_twin:
-            from meshtwin.sitetwin import build_and_save_with_site
+    check_out(args.out, "build", force=args.force)
+    inputs = perceive(
+        dataset=args.dataset,
+        index=args.index,
+        image=args.image,
+        ue_gps=args.ue_gps,
+        site=args.site,
+        perception=args.perception,
+        noise=args.noise,
+        seed=args.seed,
+        models=_models(args),
+    )
+    config = MeshingConfig(
+        method=args.mesh_method, solid=args.solid, triangle_budget=args.triangle_budget
+    )
+    if args.site_twin:
+        from meshtwin.sitetwin import build_and_save_with_site
 
-            built = build_and_save_with_site(inputs, args.site_twin, args.out, config)
-        else:
-            built = build_and_save(inputs, args.out, config)
-    except (BuildError, ValueError, FileNotFoundError) as err:
-        print(f"meshtwin build: {err}", file=sys.stderr)
-        return 2
+        built = build_and_save_with_site(inputs, args.site_twin, args.out, config)
+    else:
+        built = build_and_save(inputs, args.out, config)
     t_end = time.perf_counter()
     for message in built.warnings:
         print(f"meshtwin build: warning: {message}", file=sys.stderr)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import sys
 
 from meshtwin.cli._common import (
     HelpFormatter,
@@ -12,6 +11,7 @@ from meshtwin.cli._common import (
     seed_option,
     site_option,
 )
+from meshtwin.cli._outdir import check_out, force_option
 
 __all__ = ["add_parser", "run"]
 
@@ -43,7 +43,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         formatter_class=HelpFormatter,
         parents=[
             site_option("site file (BS pose, camera); default DATASET_DIR/site.json"),
-            out_option("folder to write the site twin to (replaced as a whole)"),
+            out_option(
+                "folder to write the site twin to: created, or an earlier site twin whose "
+                "files are replaced (other files kept); another non-empty folder needs --force"
+            ),
+            force_option(),
             perception_options(
                 ["oracle", "noisy"],
                 "oracle",
@@ -90,22 +94,19 @@ def run(args: argparse.Namespace) -> int:
     import time
 
     from meshtwin.data import load_site, read_dataset
-    from meshtwin.sitetwin import FusionError, rows_before, site_twin_for_dataset
+    from meshtwin.sitetwin import rows_before, site_twin_for_dataset
     from meshtwin.workflows import BuildError
 
     t0 = time.perf_counter()
-    try:
-        ds = read_dataset(args.dataset, site=load_site(args.site) if args.site else None)
-        if ds.site is None:
-            raise BuildError(f"{args.dataset}: no site.json; give the site file with --site")
-        rows = rows_before(ds.index, args.before, args.frames, args.latest)
-        st = site_twin_for_dataset(
-            ds, rows, args.perception, args.noise, args.seed, quantile=args.quantile
-        )
-        st.save(args.out)
-    except (BuildError, FusionError, ValueError, FileNotFoundError) as err:
-        print(f"meshtwin build-site: {err}", file=sys.stderr)
-        return 2
+    check_out(args.out, "build-site", force=args.force)
+    ds = read_dataset(args.dataset, site=load_site(args.site) if args.site else None)
+    if ds.site is None:
+        raise BuildError(f"{args.dataset}: no site.json; give the site file with --site")
+    rows = rows_before(ds.index, args.before, args.frames, args.latest)
+    st = site_twin_for_dataset(
+        ds, rows, args.perception, args.noise, args.seed, quantile=args.quantile
+    )
+    st.save(args.out)
     s = st.summary()
     per_class = ", ".join(f"{n} {c}" for c, n in s["objects_per_class"].items()) or "none"
     first, last = s["frame_indices"][0], s["frame_indices"][-1]

@@ -6,6 +6,7 @@ import argparse
 
 from meshtwin.benchmark.protocol import DEMO_STRIDE, SCENARIO_SETS
 from meshtwin.cli._common import HelpFormatter, out_option, samples_option
+from meshtwin.cli._outdir import check_out, force_option
 
 __all__ = ["add_parser", "run"]
 
@@ -25,7 +26,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         description=_DESCRIPTION,
         formatter_class=HelpFormatter,
         parents=[
-            out_option("run folder (default runs/demo)", default="runs/demo"),
+            out_option(
+                "run folder (default runs/demo): created, or an earlier demo run whose files "
+                "are replaced (other files kept); another non-empty folder needs --force",
+                default="runs/demo",
+            ),
+            force_option(),
             samples_option(
                 "take the first N samples of each scenario instead of every "
                 f"{DEMO_STRIDE}th of its samples (the default)"
@@ -54,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
 
     from meshtwin.benchmark import demo_config, run_benchmark
 
+    check_out(args.out, "demo", force=args.force)
     cfg = demo_config(args.scenario_set)
     if args.samples:
         cfg = dataclasses.replace(cfg, samples_per_scenario=args.samples, stride=1)

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from meshtwin.cli._common import HelpFormatter, out_option, simulator_options, site_option
+from meshtwin.cli._outdir import check_out, force_option
 
 __all__ = ["add_parser", "run"]
 
@@ -32,7 +33,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         epilog=_EPILOG,
         formatter_class=HelpFormatter,
         parents=[
-            out_option("folder for the results (created; its three files are replaced)"),
+            out_option(
+                "folder for the results: created, or an earlier one whose three files are "
+                "replaced (other files kept); another non-empty folder needs --force"
+            ),
+            force_option(),
             site_option("site file with the codebook (default: the one the twin recorded)"),
             simulator_options(),
         ],
@@ -44,17 +49,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def run(args: argparse.Namespace) -> int:
     """Simulate, write the three files and print the best beams."""
-    from meshtwin.propagation.sionna_mesh import UEInsideMeshError
     from meshtwin.simulate_run import simulate_saved_twin, write_simulation
-    from meshtwin.workflows import BuildError
 
-    try:
-        sim = simulate_saved_twin(
-            args.twin, mode=args.mode, max_depth=args.max_depth, site_file=args.site
-        )
-    except (BuildError, FileNotFoundError, ValueError, UEInsideMeshError) as err:
-        print(f"meshtwin simulate: {err}", file=sys.stderr)
-        return 2
+    check_out(args.out, "simulate", force=args.force)
+    sim = simulate_saved_twin(
+        args.twin, mode=args.mode, max_depth=args.max_depth, site_file=args.site
+    )
     d = write_simulation(sim, args.out)
     print(
         f"meshtwin simulate: {sim.mode} mode, {sim.result.num_paths} paths, best L2 beam "

@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from meshtwin.cli._common import HelpFormatter, out_option, samples_option, seed_option
+from meshtwin.cli._outdir import check_out, force_option
 
 __all__ = ["add_parser", "run"]
 
@@ -33,7 +34,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         epilog=_EPILOG,
         formatter_class=HelpFormatter,
         parents=[
-            out_option("scenario folder to write (created; an existing one is resumed)"),
+            out_option(
+                "scenario folder to write: created, or an earlier one of it, which is resumed; "
+                "another non-empty folder needs --force"
+            ),
+            force_option(),
             samples_option("number of samples (default: the scenario's)"),
             seed_option("random seed (default: the scenario's)", default=None),
         ],
@@ -62,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from meshtwin.synth.generate import generate_scenario
-    from meshtwin.synth.scenario import ScenarioError, load_scenario
+    from meshtwin.synth.scenario import load_scenario
 
     overrides = {
         "num_samples": args.samples,
@@ -71,16 +76,12 @@ def run(args: argparse.Namespace) -> int:
         "image_height_px": args.height,
     }
     changes = {k: v for k, v in overrides.items() if v is not None}
-    try:
-        scenario = load_scenario(args.scenario)
-        if changes:
-            scenario = scenario.with_overrides(**changes)
-    except (ScenarioError, FileNotFoundError) as err:
-        print(f"meshtwin synth: {err}", file=sys.stderr)
-        return 2
     if args.workers is not None and args.workers < 1:
-        print("meshtwin synth: --workers must be >= 1", file=sys.stderr)
-        return 2
+        raise ValueError(f"--workers: expected an integer >= 1, got {args.workers}")
+    scenario = load_scenario(args.scenario)
+    if changes:
+        scenario = scenario.with_overrides(**changes)
+    check_out(args.out, "synth", force=args.force)
     print(
         f"meshtwin synth: {scenario.name}: {scenario.num_samples} samples at "
         f"{scenario.image.width_px}x{scenario.image.height_px} -> {args.out}"
