@@ -130,7 +130,7 @@ def _check_ue(twin, twin_dir) -> None:
     ue = np.asarray(twin.ue_position_m, dtype=np.float64)
     if ue.shape != (3,) or not np.all(np.isfinite(ue)):
         raise BuildError(f"{where}: {ue.tolist()} is not a finite position")
-    distance = float(np.hypot(*twin.ue_position_bs[:2]))
+    distance = float(np.hypot(*twin.ue_position_bs()[:2]))
     if not distance <= MAX_UE_DISTANCE_M:
         raise BuildError(
             f"{where}: the UE is {distance:.0f} m from the BS; at most "

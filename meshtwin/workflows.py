@@ -281,8 +281,8 @@ def _perceive_photo(
             "sample; a single photo needs --perception onnx"
         )
     site = load_site(site_file)
-    check_ue_fix(ue_gps, site, "--ue-gps")
     rgb = read_image(image, site)
+    check_ue_fix(ue_gps, site, "--ue-gps")
     t1 = time.perf_counter()
     result = _onnx_perception(models, site).run(rgb)
     t2 = time.perf_counter()
