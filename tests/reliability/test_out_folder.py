@@ -3,8 +3,6 @@ unwritable path is refused on one line with exit 2, before any work; ``--force``
 command's own files."""
 
 import json
-import os
-import sys
 
 import pytest
 
@@ -67,16 +65,15 @@ def test_synth_refuses_a_foreign_folder_and_an_existing_file(tiny_file, tmp_path
     assert user.read_bytes() == USER_BYTES
 
 
-@pytest.mark.skipif(sys.platform == "win32" or os.geteuid() == 0, reason="root can write anywhere")
-def test_an_unwritable_out_is_refused(tmp_path, capsys):
-    locked = tmp_path / "locked"
-    locked.mkdir()
-    locked.chmod(0o500)
-    try:
-        assert main(["simulate", "no_such_twin", "--out", str(locked / "sim")]) == 2
-        _one_error_line(capsys, "simulate", f"--out {locked / 'sim'}", "not writable")
-    finally:
-        locked.chmod(0o700)
+def test_an_unwritable_out_is_refused(tmp_path, capsys, monkeypatch):
+    import meshtwin.cli._outdir as outdir
+
+    # the tests may run as root, who can write anywhere: make the permission check say no
+    monkeypatch.setattr(outdir.os, "access", lambda *_: False)
+    for out in (tmp_path, tmp_path / "new"):
+        assert main(["simulate", "no_such_twin", "--out", str(out), "--force"]) == 2
+        _one_error_line(capsys, "simulate", f"--out {out}", "not writable")
+    assert not (tmp_path / "new").exists()
 
 
 def test_build_keeps_user_files_and_replaces_only_its_own(tiny_dataset, tmp_path, capsys):
