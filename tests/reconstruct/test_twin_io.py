@@ -81,12 +81,17 @@ def test_sionna_scene_loads_with_names_and_materials(twin, saved):
     assert ue.name not in scene.objects  # the UE transmits from its car
 
 
-def test_saving_again_replaces_the_folder_atomically(twin, tmp_path):
+def test_saving_again_replaces_only_the_twin_files(twin, tmp_path):
     out = tmp_path / "t"
     twin.save(out)
-    (out / "stale.txt").write_text("old")
+    own = sorted(p.name for p in out.iterdir())
+    (out / "notes.txt").write_text("the user's")
+    (out / "meshes" / "stale.ply").write_text("old")
     twin.save(out)
-    assert not (out / "stale.txt").exists()
+    # a file that is not the twin's is kept; the twin's own folders are replaced as a whole
+    assert (out / "notes.txt").read_text() == "the user's"
+    assert not (out / "meshes" / "stale.ply").exists()
+    assert sorted(p.name for p in out.iterdir()) == sorted([*own, "notes.txt"])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t"]
 
 
