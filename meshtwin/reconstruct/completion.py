@@ -7,7 +7,8 @@ carries the antenna but is not part of the radio scene. With ``MeshingConfig(com
 
 * **vehicles** (car, van, bus, truck) by a closed box of the class-typical size
   (:data:`meshtwin.constants.VEHICLE_SIZE_M`, never smaller than what is visible) standing on the
-  ground, from z = 0 to its full height (:func:`vehicle_box`);
+  ground, from z = 0 to its full height, fitted to the vertices of the visible grid mesh
+  (:func:`vehicle_box`);
 * **buildings** by a box whose front face is the vertical plane fitted (RANSAC, then least
   squares) to the footprint of all the instance's visible points, spanning the instance's whole
   horizontal extent (so columns hidden by poles, trees or vehicles between its visible parts are
@@ -80,6 +81,17 @@ UE_BODY_NAME = "ue_body"
 PCA_MIN_POINTS = 20
 PCA_MIN_ANISOTROPY = 3.0
 PCA_MIN_EXCESS_M = 0.3
+
+#: A completed vehicle is at most this many times its class length and width: a longer visible
+#: extent is taken as depth noise (points smeared along the viewing rays) or merged masks and
+#: trimmed about the points' median.
+VEHICLE_MAX_SCALE = 1.5
+
+#: Classes whose completion is fitted to the vertices of their visible grid mesh rather than to
+#: their raw points (see :func:`_fit_points`): with estimated depth a vehicle's raw points are
+#: smeared along the viewing rays and their principal axis turns into the viewing direction
+#: (seen on synth31's noisy perception); buildings and trees are fitted to all their points.
+FIT_ON_MESH_CLASSES = VEHICLE_CLASSES
 
 #: An image side of a vehicle's mask counts as occluded (the hidden length is added there) when
 #: at least this share of its rows ends at the image border or next to a nearer object.
@@ -214,8 +226,10 @@ def vehicle_box(
     the visible points nearest the camera and the box extends away from the camera by the class
     width (or the visible depth, if larger). Along it, the box covers the visible span, extended
     to the class length: all towards an image side that is occluded (:func:`occluded_sides`)
-    when only one is, otherwise equally on both ends. It stands on the ground (z = 0) and is the
-    class height tall (or the highest visible point, if higher).
+    when only one is, otherwise equally on both ends. Visible extents beyond
+    :data:`VEHICLE_MAX_SCALE` times the class length or width are trimmed (depth noise). It
+    stands on the ground (z = 0) and is the class height tall (or the highest visible point, if
+    higher).
 
     Parameters
     ----------
@@ -245,6 +259,9 @@ def vehicle_box(
         w = -w  # +w points away from the camera
     pu, pw = xy @ u, xy @ w
     u_lo, u_hi = np.percentile(pu, [1, 99])
+    if u_hi - u_lo > VEHICLE_MAX_SCALE * length:  # depth noise or merged masks: trim
+        mid = float(np.median(pu))
+        u_lo, u_hi = mid - VEHICLE_MAX_SCALE * length / 2, mid + VEHICLE_MAX_SCALE * length / 2
     missing = max(length - (u_hi - u_lo), 0.0)
     uv, front = camera.project(np.stack([centre, centre + np.array([u[0], u[1], 0.0])]))
     plus_right = bool(np.all(front)) and uv[1, 0] > uv[0, 0]
@@ -252,7 +269,8 @@ def vehicle_box(
     share = 1.0 if occ_plus and not occ_minus else 0.0 if occ_minus and not occ_plus else 0.5
     u_lo, u_hi = u_lo - missing * (1.0 - share), u_hi + missing * share
     w_near = float(np.percentile(pw, 1))
-    w_far = max(w_near + width, float(np.percentile(pw, 99)))
+    depth = float(np.clip(np.percentile(pw, 99) - w_near, width, VEHICLE_MAX_SCALE * width))
+    w_far = w_near + depth
     top = max(height, float(points_m[:, 2].max()))
     base = u * (u_lo + u_hi) / 2 + w * (w_near + w_far) / 2
     size = (float(u_hi - u_lo), float(w_far - w_near), top)
@@ -404,13 +422,10 @@ def amodal_mesh(
     ----------
     class_name : str
     points_m : ndarray, shape (n, 3)
-        Visible points, ENU [m].
-    mask : ndarray of bool, shape (H, W)
-    instance_id : ndarray of int, shape (H, W)
-        The perception's instance image.
+        Visible points (or visible mesh vertices), ENU [m].
+    mask, instance_id, range_m : ndarray, shape (H, W)
+        The object's pixels (bool), the perception's instance image and its range depth [m].
     own_id : int
-    range_m : ndarray, shape (H, W)
-        Range depth [m].
     camera : Camera
     bs : BSPose
 
@@ -430,6 +445,15 @@ def amodal_mesh(
     if out is None:
         return None
     return out[0], out[1], "amodal_facade" if class_name == "building" else "amodal_tree"
+
+
+def _fit_points(o: TwinObject) -> NDArray:
+    """The points a completion is fitted to: the vertices of the object's visible grid mesh for
+    the classes of :data:`FIT_ON_MESH_CLASSES` (flying pixels and depth noise smeared along the
+    viewing rays are filtered and smoothed there), else its back-projected points."""
+    if o.mesh.method == "grid" and o.class_name in FIT_ON_MESH_CLASSES:
+        return np.asarray(o.mesh.vertices_m, dtype=np.float64)
+    return np.asarray(o.points_m, dtype=np.float64)
 
 
 def _encloses(v: NDArray, f: NDArray, points: NDArray) -> bool:
@@ -476,7 +500,7 @@ def complete_objects(
             continue
         mask = instance_id == o.object_id
         got = amodal_mesh(
-            o.class_name, o.points_m, mask, instance_id, o.object_id, range_m, camera, bs
+            o.class_name, _fit_points(o), mask, instance_id, o.object_id, range_m, camera, bs
         )
         if got is None:
             out.append(o)
