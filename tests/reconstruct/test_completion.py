@@ -158,6 +158,17 @@ def test_vehicle_box_has_the_class_size_and_full_height_from_upper_half(cls):
     assert point_in_mesh([3.0, 12.0 + width / 2, 0.2], v, f)
 
 
+def test_vehicle_box_trims_depth_noise_to_the_class_scale():
+    length, width, _ = VEHICLE_SIZE_M["car"]
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-length / 2, length / 2, 300)
+    pts = np.stack([x, 12.0 + rng.uniform(0.0, 8.0, 300), rng.uniform(0.7, 1.5, 300)], axis=1)
+    _, _, details = cmp.vehicle_box(pts, "car", SITE.camera, np.array([1.0, 0.0]))
+    size = details["size_m"]
+    assert size[0] <= cmp.VEHICLE_MAX_SCALE * length + 1e-9
+    assert size[1] <= cmp.VEHICLE_MAX_SCALE * width + 1e-9
+
+
 def test_vehicle_axis_falls_back_to_perpendicular_to_boresight():
     pts = np.array([[0.0, 12.0, 1.0], [0.3, 12.1, 1.2], [0.1, 12.0, 1.4]])
     axis, rule = cmp.length_axis(pts[:, :2], 1.8, np.array([1.0, 0.0]))
