@@ -123,6 +123,12 @@ PROFILE_TOP_K: int = 16
 #: DeepSense 6G's testbed (the transmitter rides on the vehicle's roof).
 UE_ANTENNA_HEIGHT_M: float = 1.6
 
+#: Classes the UE's own vehicle can have: the UE rides a passenger car (the DeepSense testbed's
+#: transmitter sits on a car's roof); a van is accepted for a mislabelled car. The twin matches
+#: the GPS fix only to objects of these classes, so a bus or pole beside the fix is never taken
+#: for the UE (and dropped from the radio scene).
+UE_VEHICLE_CLASSES: tuple[str, ...] = ("car", "van")
+
 # --- Camera -------------------------------------------------------------------------------------
 
 #: Camera image width [px]. [paper, DS6G]

@@ -30,9 +30,10 @@ def _site_frame_twin(ctx, row: int, perception: str, noise: str, meshing=None):
     from meshtwin.sitetwin.combine import twin_for_sample_with_site
     from meshtwin.sitetwin.frames import rows_before, site_twin_for_dataset
 
-    earlier = rows_before(
-        ctx.ds.index, before=int(ctx.ds.index[row]), num_frames=SITE_TWIN_FRAMES, latest=True
-    )
+    index = int(ctx.ds.index[row])
+    earlier = []
+    if np.any(ctx.ds.index < index):
+        earlier = rows_before(ctx.ds.index, before=index, num_frames=SITE_TWIN_FRAMES, latest=True)
     if len(earlier) == 0:
         ctx.count("cold_start")
         return _frame_twin(ctx, row, perception, noise, meshing)

@@ -17,7 +17,10 @@ Registration order is table order. The built-in methods:
 ``dt_point``                  the paper's point-reflector twin, Eq. 2
 ``dt_point_adapt``            ... with the linear map M fitted on the calibration set
 ``dt_point_adapt_beams``      ... with M fitted to the measured beam powers (ours)
-``dt_mesh``                   Sionna RT on the mesh twin (its coherent beam powers)
+``dt_mesh``                   Sionna RT on the mesh twin (its coherent beam powers); the
+                              twin's objects completed from class priors and the UE's car
+                              added (``BenchmarkConfig.mesh_completion``, ``mesh_ue_body``)
+``dt_mesh_frame``             the ablation: the per-frame twin of visible surfaces only
 ``dt_mesh_adapt``             the mesh twin's profile with M, Eq. 2
 ``dt_mesh_adapt_beams``       ... with M fitted to the measured beam powers (ours)
 ``dt_mesh_calibrated``        the mesh twin with per-class materials and gains fitted
@@ -45,6 +48,7 @@ from meshtwin.benchmark.twins import TwinPredictions, mesh_sim_config
 
 __all__ = [
     "TRAINED_ON",
+    "TWIN_KINDS",
     "Method",
     "MethodContext",
     "MethodRankings",
@@ -55,6 +59,10 @@ __all__ = [
     "register",
     "run_method",
 ]
+
+#: Which twin simulation a method needs: none, the point mode, the mesh mode of the run's
+#: (completed) twin, or the mesh mode of the per-frame visible-surface twin.
+TWIN_KINDS = ("", "point", "mesh", "mesh_frame")
 
 #: What a method may be trained or fitted on.
 TRAINED_ON = ("nothing", "calibration", "train+calibration")
@@ -137,7 +145,7 @@ class Method:
     stochastic : bool
         Repeated over the run's seeds.
     twin : str
-        ``""`` (no twin), ``"point"`` or ``"mesh"``: which twin simulation it needs.
+        One of :data:`TWIN_KINDS`: which twin simulation it needs.
     predict : callable
         ``predict(ctx, seed) -> Prediction``.
     """
@@ -184,8 +192,8 @@ def register(
     """Register ``predict(ctx, seed) -> Prediction`` as method ``name`` (a decorator)."""
     if trained_on not in TRAINED_ON:
         raise ValueError(f"method {name!r}: trained_on must be one of {TRAINED_ON}")
-    if twin not in ("", "point", "mesh"):
-        raise ValueError(f"method {name!r}: twin must be '', 'point' or 'mesh', got {twin!r}")
+    if twin not in TWIN_KINDS:
+        raise ValueError(f"method {name!r}: twin must be one of {TWIN_KINDS}, got {twin!r}")
 
     def deco(fn: Callable) -> Callable:
         if name in _REGISTRY:
@@ -350,6 +358,25 @@ def _dt_mesh(ctx: MethodContext, seed: int) -> Prediction:
         Rankings(
             np.stack([twins.mesh_l2_rank[k] for k in keys]),
             np.stack([twins.mesh_l1_rank[k] for k in keys]),
+        )
+    )
+
+
+@register(
+    "dt_mesh_frame",
+    label="DT-mesh-frame (visible surfaces)",
+    trained_on="nothing",
+    stochastic=False,
+    twin="mesh_frame",
+)
+def _dt_mesh_frame(ctx: MethodContext, seed: int) -> Prediction:
+    """The ablation: the per-frame twin of visible surfaces only (no completion, no UE body)."""
+    twins = ctx.require_twins()
+    keys = ctx.data.test_keys
+    return Prediction(
+        Rankings(
+            np.stack([twins.frame_l2_rank[k] for k in keys]),
+            np.stack([twins.frame_l1_rank[k] for k in keys]),
         )
     )
 

@@ -110,6 +110,13 @@ class BenchmarkConfig:
         Noise preset of the noisy perception.
     mesh_max_depth, mesh_samples_per_src : int
         Mesh-mode path solver: interactions per path and rays per UE.
+    mesh_completion : {"amodal", "visible"}
+        Meshing of the mesh rows' twins: objects completed from class priors (vehicles as
+        class-size boxes, facades over hidden columns) or the visible surface only
+        (:class:`~meshtwin.reconstruct.meshing.MeshingConfig`). ``dt_mesh_frame`` always uses the
+        visible per-frame twin.
+    mesh_ue_body : bool
+        Add the UE's own car below its antenna to the mesh rows' twins.
     material_samples, material_iterations : int
         Calibration samples and Adam steps of the material fit.
     e2e_image_size : (height, width)
@@ -138,6 +145,8 @@ class BenchmarkConfig:
     noise: str = "mild"
     mesh_max_depth: int = 2
     mesh_samples_per_src: int = 200_000
+    mesh_completion: str = "amodal"
+    mesh_ue_body: bool = True
     material_samples: int = 10
     material_iterations: int = 15
     e2e_image_size: tuple[int, int] = (128, 224)

@@ -83,8 +83,9 @@ def run_benchmark(
     t0 = time.perf_counter()
     twins = None
     if any(m.twin for m in methods):
-        use_mesh = any(m.twin == "mesh" for m in methods)
-        twins = simulate_twins(data, cfg, use_mesh, wrap, log)
+        frame = any(m.twin == "mesh_frame" for m in methods)
+        use_mesh = frame or any(m.twin == "mesh" for m in methods)
+        twins = simulate_twins(data, cfg, use_mesh, wrap, log, frame=frame)
     timings["twins_and_simulation"] = time.perf_counter() - t0
 
     out.mkdir(parents=True, exist_ok=True)
@@ -146,7 +147,7 @@ def _explain(ctx: MethodContext, ranked: dict[str, MethodRankings]) -> None:
         model, x_te, az_te = ranked["end_to_end"].artefact
         profiles["end-to-end"] = model.predict(x_te[pick : pick + 1], az_te[pick : pick + 1])[0]
     mesh_res = None
-    if any(get_method(m).twin == "mesh" for m in ranked):
+    if any(get_method(m).twin in ("mesh", "mesh_frame") for m in ranked):
         from meshtwin.propagation.sionna_mesh import MeshSimulator
 
         mesh_res = MeshSimulator(

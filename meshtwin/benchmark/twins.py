@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from meshtwin.benchmark.protocol import BenchmarkConfig, BenchmarkData, SampleKey
 
-__all__ = ["TwinPredictions", "mesh_sim_config", "simulate_twins"]
+__all__ = ["TwinPredictions", "mesh_sim_config", "meshing_config", "simulate_twins"]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -33,6 +33,9 @@ class TwinPredictions:
         Mesh-mode profiles (point-mode profile where the mesh mode fell back).
     mesh_l2_rank, mesh_l1_rank : dict of SampleKey -> ndarray of int, shape (64,), (6,)
         Beams ranked by the mesh mode's coherent beam powers, best first.
+    frame_l2_rank, frame_l1_rank : dict of SampleKey -> ndarray of int, shape (64,), (6,)
+        The same ranks of the per-frame, visible-surface twin (the ``dt_mesh_frame`` ablation);
+        empty when it was not run.
     fallbacks : dict of str -> int
         ``ue_inside_mesh`` and ``no_paths`` counts.
     seconds : dict of str -> float
@@ -47,9 +50,12 @@ class TwinPredictions:
     mesh_l1_rank: dict
     fallbacks: dict
     seconds: dict
+    frame_l2_rank: dict = dataclasses.field(default_factory=dict)
+    frame_l1_rank: dict = dataclasses.field(default_factory=dict)
 
     def seconds_per_twin(self, mode: str) -> float | None:
-        """Twin building plus ``mode``'s simulation [s] per twin (None if ``mode`` never ran)."""
+        """Twin building plus ``mode``'s simulation [s] per twin (None if ``mode`` never ran);
+        ``mode`` is ``"point"``, ``"mesh"`` or ``"mesh_frame"``."""
         if self.seconds.get(mode, 0.0) <= 0:
             return None
         return (self.seconds["twin"] + self.seconds[mode]) / max(len(self.twins), 1)
@@ -71,65 +77,105 @@ def _ranks_of_profile(profile: NDArray, l2, l1) -> tuple[NDArray, NDArray]:
     )
 
 
+def _mesh_ranks(twin, l2, l1, sim_cfg, point_profile, flags):
+    """(profile, L2 ranks, L1 ranks) of a twin in mesh mode, with the documented fallback to the
+    point profile (counted in ``flags``)."""
+    from meshtwin.propagation.sionna_mesh import MeshSimulator, UEInsideMeshError
+
+    try:
+        res = MeshSimulator(twin, l2, l1, sim_cfg).simulate()
+    except UEInsideMeshError:
+        flags["ue_inside_mesh"] += 1
+        res = None
+    if res is None or res.num_paths == 0:
+        flags["no_paths"] += int(res is not None)
+        return (point_profile, *_ranks_of_profile(point_profile, l2, l1))
+    return (
+        res.profile,
+        np.argsort(-res.l2_powers, kind="stable"),
+        np.argsort(-res.l1_powers, kind="stable"),
+    )
+
+
+def meshing_config(cfg: BenchmarkConfig):
+    """The meshing of the twins of the DT rows (completion steps of the run)."""
+    from meshtwin.reconstruct.meshing import MeshingConfig
+
+    return MeshingConfig(completion=cfg.mesh_completion, ue_body=cfg.mesh_ue_body)
+
+
 def simulate_twins(
     data: BenchmarkData,
     cfg: BenchmarkConfig,
     use_mesh: bool,
     wrap: Callable = lambda it, **_: it,
     log: Callable[[str], None] = print,
+    frame: bool = False,
 ) -> TwinPredictions:
     """Build and simulate the twin of every test and calibration sample.
+
+    Two twins per sample when the run completes its twins (``cfg.mesh_completion`` or
+    ``cfg.mesh_ue_body``): the per-frame visible-surface twin, which the point mode (the
+    paper's reflectors) and the ``dt_mesh_frame`` ablation use, and the completed twin of the
+    mesh rows. Without completion both are the same twin.
 
     Parameters
     ----------
     data : BenchmarkData
     cfg : BenchmarkConfig
-        Perception backend, noise preset and mesh-mode settings.
+        Perception backend, noise preset, meshing and mesh-mode settings.
     use_mesh : bool
         Also run the mesh mode.
     wrap : callable
         ``wrap(iterable, desc=...)`` progress wrapper.
     log : callable
+    frame : bool
+        Also simulate the per-frame visible-surface twin in mesh mode (``dt_mesh_frame``).
     """
     from meshtwin.propagation.point_reflector import simulate_point
-    from meshtwin.propagation.sionna_mesh import MeshSimulator, UEInsideMeshError
     from meshtwin.workflows import twin_for_sample
 
     l2, l1 = data.l2, data.l1
     sim_cfg = mesh_sim_config(cfg) if use_mesh else None
+    meshing = meshing_config(cfg)
+    completed = meshing.completion != "visible" or meshing.ue_body
     twins, point, mesh, rank2, rank1 = {}, {}, {}, {}, {}
+    frame2, frame1 = {}, {}
     flags = {"ue_inside_mesh": 0, "no_paths": 0}
-    seconds = {"twin": 0.0, "point": 0.0, "mesh": 0.0}
+    seconds = {"twin": 0.0, "point": 0.0, "mesh": 0.0, "mesh_frame": 0.0}
     for s in data.scenarios:
         rows = np.union1d(s.test, data.calibration.get(s.name, np.zeros(0, int)))
         for r in wrap(rows, desc=f"twins {s.name}"):
             key: SampleKey = (s.name, int(r))
             ta = time.perf_counter()
-            twin = twin_for_sample(s.ds, int(r), cfg.perception, cfg.noise, 0)
+            frame_twin = twin_for_sample(s.ds, int(r), cfg.perception, cfg.noise, 0)
+            twin = frame_twin
+            if completed and use_mesh:
+                twin = twin_for_sample(s.ds, int(r), cfg.perception, cfg.noise, 0, meshing=meshing)
             twins[key] = twin
             tb = time.perf_counter()
-            point[key] = simulate_point(twin, l2.patterns, l1.patterns).profile
+            point[key] = simulate_point(frame_twin, l2.patterns, l1.patterns).profile
             tc = time.perf_counter()
             seconds["twin"] += tb - ta
             seconds["point"] += tc - tb
             if not use_mesh:
                 continue
-            try:
-                res = MeshSimulator(twin, l2, l1, sim_cfg).simulate()
-            except UEInsideMeshError:
-                flags["ue_inside_mesh"] += 1
-                res = None
-            seconds["mesh"] += time.perf_counter() - tc
-            if res is None or res.num_paths == 0:
-                flags["no_paths"] += int(res is not None)
-                mesh[key] = point[key]
-                rank2[key], rank1[key] = _ranks_of_profile(point[key], l2, l1)
-            else:
-                mesh[key] = res.profile
-                rank2[key] = np.argsort(-res.l2_powers, kind="stable")
-                rank1[key] = np.argsort(-res.l1_powers, kind="stable")
+            mesh[key], rank2[key], rank1[key] = _mesh_ranks(
+                twin, l2, l1, sim_cfg, point[key], flags
+            )
+            td = time.perf_counter()
+            seconds["mesh"] += td - tc
+            if frame:
+                if twin is frame_twin:
+                    frame2[key], frame1[key] = rank2[key], rank1[key]
+                else:
+                    _, frame2[key], frame1[key] = _mesh_ranks(
+                        frame_twin, l2, l1, sim_cfg, point[key], flags
+                    )
+                seconds["mesh_frame"] += time.perf_counter() - td
     log(
         f"twins: {len(twins)} twins built and simulated"
+        + (f" (completion {meshing.completion}, UE body {meshing.ue_body})" if completed else "")
         + (f" (fallbacks: {flags})" if any(flags.values()) else "")
     )
-    return TwinPredictions(twins, point, mesh, rank2, rank1, flags, seconds)
+    return TwinPredictions(twins, point, mesh, rank2, rank1, flags, seconds, frame2, frame1)

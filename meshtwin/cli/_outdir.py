@@ -27,6 +27,11 @@ OWN_OUTPUT: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
 }
 
 
+#: Per command: folders that mark its output too when the folder holds nothing else (a run
+#: stopped before its first result: ``meshtwin demo`` generates its data cache first).
+OWN_CACHE: dict[str, tuple[str, ...]] = {"demo": ("data",)}
+
+
 class OutputFolderError(ValueError):
     """``--out`` names something the command must not write to."""
 
@@ -45,6 +50,10 @@ def force_option() -> argparse.ArgumentParser:
 
 def _is_own(folder: Path, command: str) -> bool:
     markers, others = OWN_OUTPUT[command]
+    cache = OWN_CACHE.get(command, ())
+    entries = {e.name for e in folder.iterdir()}
+    if cache and entries and entries <= set(cache) and all((folder / c).is_dir() for c in entries):
+        return True
     return any((folder / m).is_file() for m in markers) and not any(
         (folder / o).exists() for o in others
     )

@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from meshtwin.camera import BSPose, Camera, in_image
-from meshtwin.constants import REFLECTANCE_BY_CLASS
+from meshtwin.constants import REFLECTANCE_BY_CLASS, UE_VEHICLE_CLASSES
 from meshtwin.gps import latlon_to_enu
 from meshtwin.materials import material_for_class
 from meshtwin.perception.base import PerceptionResult
@@ -185,7 +185,9 @@ def build_twin(
     points = object_points(perception, camera)
     ue_xyz = latlon_to_enu(ue_ll[0], ue_ll[1], ref[0], ref[1])
     ue_xyz = np.array([ue_xyz[0], ue_xyz[1], float(site.ue_antenna_height_m)])
-    ue_id, ue_dist = _locate_ue(points, ue_xyz, camera, notes)
+    classes = {inst.instance_id: inst.class_name for inst in perception.instances}
+    candidates = {k: p for k, p in points.items() if classes.get(k) in UE_VEHICLE_CLASSES}
+    ue_id, ue_dist = _locate_ue(candidates, ue_xyz, camera, notes)
     timings["reconstruction"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
