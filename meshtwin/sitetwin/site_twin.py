@@ -223,8 +223,14 @@ def build_site_twin(
     backend = _common_backend(perceptions)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", TwinWarning)
+        # the static part has no UE: its body belongs to each frame's twin
+        static_meshing = dataclasses.replace(meshing, ue_body=False) if meshing else None
         twin = build_twin(
-            static.to_perception(backend), site, _fix_behind(site), meshing=meshing, source=source
+            static.to_perception(backend),
+            site,
+            _fix_behind(site),
+            meshing=static_meshing,
+            source=source,
         )
     t2 = time.perf_counter()
     notes = [str(w.message) for w in caught if "UE" not in str(w.message)]

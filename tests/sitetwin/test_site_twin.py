@@ -126,3 +126,15 @@ def test_an_object_enclosing_the_ue_antenna_is_dropped(tiny_ds):
     assert building.name not in {o.name for o in twin.objects}
     assert any("encloses the UE antenna" in w for w in twin.info["warnings"])
     assert any("encloses the UE antenna" in str(w.message) for w in caught)
+
+
+def test_completion_and_the_ue_body_on_a_site_twin(tiny_ds):
+    # the static part never carries a UE body; the frame's twin adds exactly one
+    meshing = MeshingConfig(completion="amodal", ue_body=True)
+    rows = rows_before(tiny_ds.index, int(tiny_ds.index[2]))
+    site = site_twin_for_dataset(tiny_ds, rows, meshing=meshing)
+    assert not any(getattr(o, "ue_body", False) for o in site.twin.objects)
+    twin = twin_for_sample_with_site(tiny_ds, 2, site, meshing=meshing)
+    names = [o.name for o in twin.objects]
+    assert len(names) == len(set(names))
+    assert sum(bool(getattr(o, "ue_body", False)) for o in twin.objects) <= 1
