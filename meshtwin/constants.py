@@ -37,6 +37,14 @@ CARRIER_FREQUENCY_HZ: float = 60e9
 #: Carrier wavelength [m] (about 5.0 mm).
 WAVELENGTH_M: float = SPEED_OF_LIGHT_M_S / CARRIER_FREQUENCY_HZ
 
+#: Bandwidth over which the receiver measures beam power [Hz] (the synthetic scenarios'
+#: ``radio.bandwidth_hz``; the twin's mesh mode averages its beam powers over it).
+MEASUREMENT_BANDWIDTH_HZ: float = 100e6
+
+#: Frequencies across the measured band that wideband beam powers average over (enough to average
+#: out multipath notches for delay spreads of tens of ns at 100 MHz: 3.1 MHz apart).
+MEASUREMENT_SUBCARRIERS: int = 32
+
 # --- Antenna array ------------------------------------------------------------------------------
 
 #: Number of elements of the BS uniform linear array. [paper: "16-element ULA"]

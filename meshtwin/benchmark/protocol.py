@@ -16,6 +16,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from meshtwin.constants import MEASUREMENT_SUBCARRIERS
+
 __all__ = [
     "PAPER_NUMBERS",
     "SCENARIO_SETS",
@@ -117,6 +119,10 @@ class BenchmarkConfig:
         visible per-frame twin.
     mesh_ue_body : bool
         Add the UE's own car below its antenna to the mesh rows' twins.
+    mesh_subcarriers : int
+        Frequencies the mesh mode averages its beam powers over, across
+        :data:`~meshtwin.constants.MEASUREMENT_BANDWIDTH_HZ` (as the receiver measures them);
+        1: the narrowband power at the carrier (the first release).
     material_samples, material_iterations : int
         Calibration samples and Adam steps of the material fit.
     e2e_image_size : (height, width)
@@ -147,6 +153,7 @@ class BenchmarkConfig:
     mesh_samples_per_src: int = 200_000
     mesh_completion: str = "amodal"
     mesh_ue_body: bool = True
+    mesh_subcarriers: int = MEASUREMENT_SUBCARRIERS
     material_samples: int = 10
     material_iterations: int = 15
     e2e_image_size: tuple[int, int] = (128, 224)

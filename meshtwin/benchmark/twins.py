@@ -63,9 +63,15 @@ class TwinPredictions:
 
 def mesh_sim_config(cfg: BenchmarkConfig):
     """A run's mesh-mode settings (:class:`~meshtwin.propagation.sionna_mesh.MeshSimConfig`)."""
+    from meshtwin.constants import MEASUREMENT_BANDWIDTH_HZ
     from meshtwin.propagation.sionna_mesh import MeshSimConfig
 
-    return MeshSimConfig.of(max_depth=cfg.mesh_max_depth, samples_per_src=cfg.mesh_samples_per_src)
+    return MeshSimConfig.of(
+        max_depth=cfg.mesh_max_depth,
+        samples_per_src=cfg.mesh_samples_per_src,
+        subcarriers=cfg.mesh_subcarriers,
+        bandwidth_hz=MEASUREMENT_BANDWIDTH_HZ,
+    )
 
 
 def _ranks_of_profile(profile: NDArray, l2, l1) -> tuple[NDArray, NDArray]:

@@ -21,6 +21,7 @@ from meshtwin import _rt
 from meshtwin.beams.codebook import Codebook
 from meshtwin.geometry import point_in_mesh
 from meshtwin.propagation.base import SimulationResult, profile_from_paths
+from meshtwin.propagation.wideband import wideband_channel
 
 __all__ = ["MESH_TRACE_DEFAULTS", "MeshSimConfig", "MeshSimulator", "UEInsideMeshError"]
 
@@ -53,6 +54,12 @@ class MeshSimConfig:
         solver. Default: TraceConfig with :data:`MESH_TRACE_DEFAULTS` (2 interactions, 200 000
         rays; line of sight, specular and diffuse reflection and diffraction on, refraction and
         edge diffraction off; seed 1).
+    subcarriers : int
+        Beam powers are the mean of |w^H h(f_m)|^2 over this many frequencies spread over
+        ``bandwidth_hz`` (:func:`meshtwin.propagation.wideband.wideband_channel`), as a wideband
+        power detector measures them; 1 (default): |w^H h|^2 at the carrier.
+    bandwidth_hz : float
+        The receiver's measured bandwidth [Hz].
 
     Examples
     --------
@@ -63,18 +70,35 @@ class MeshSimConfig:
     """
 
     trace: _rt.TraceConfig = dataclasses.field(default_factory=_default_trace)
+    subcarriers: int = 1
+    bandwidth_hz: float = 0.0
+
+    def __post_init__(self) -> None:
+        if isinstance(self.subcarriers, bool) or int(self.subcarriers) < 1:
+            raise ValueError(f"MeshSimConfig.subcarriers: expected >= 1, got {self.subcarriers!r}")
+        if self.subcarriers > 1 and not (np.isfinite(self.bandwidth_hz) and self.bandwidth_hz > 0):
+            raise ValueError(
+                "MeshSimConfig.bandwidth_hz: expected a positive bandwidth [Hz] with "
+                f"subcarriers > 1, got {self.bandwidth_hz!r}"
+            )
 
     @classmethod
-    def of(cls, **trace_fields) -> MeshSimConfig:
+    def of(cls, subcarriers: int = 1, bandwidth_hz: float = 0.0, **trace_fields) -> MeshSimConfig:
         """The mesh mode's defaults with some :class:`meshtwin._rt.TraceConfig` fields replaced.
 
         Parameters
         ----------
+        subcarriers : int
+            Frequencies across ``bandwidth_hz`` the beam powers are averaged over (1: the
+            narrowband coherent power at the carrier).
+        bandwidth_hz : float
+            The receiver's measured bandwidth [Hz] (with ``subcarriers`` > 1).
         **trace_fields
             TraceConfig fields (``max_depth``, ``samples_per_src``, ``diffuse``, ``diffraction``,
             ``refraction``, ``seed``, ...).
         """
-        return cls(trace=_rt.TraceConfig(**{**MESH_TRACE_DEFAULTS, **trace_fields}))
+        trace = _rt.TraceConfig(**{**MESH_TRACE_DEFAULTS, **trace_fields})
+        return cls(trace=trace, subcarriers=int(subcarriers), bandwidth_hz=float(bandwidth_hz))
 
 
 class MeshSimulator:
@@ -146,12 +170,20 @@ class MeshSimulator:
             if paths.num_paths
             else np.ones(0)
         )
-        h = (paths.coefficients @ path_gain)[None]
+        if self.config.subcarriers > 1 and paths.num_paths:
+            h = wideband_channel(
+                paths.coefficients * path_gain[None, :],
+                paths.delay_s,
+                self.config.bandwidth_hz,
+                self.config.subcarriers,
+            )  # (subcarriers, num_antennas)
+        else:
+            h = (paths.coefficients @ path_gain)[None]
         power = paths.power * path_gain**2
         return SimulationResult(
             profile=profile_from_paths(paths.azimuth_deg, power),
-            l2_powers=self.l2.beam_powers(h)[0],
-            l1_powers=self.l1.beam_powers(h)[0],
+            l2_powers=self.l2.beam_powers(h).mean(axis=0),
+            l1_powers=self.l1.beam_powers(h).mean(axis=0),
             path_azimuth_deg=paths.azimuth_deg,
             path_power=power,
             path_delay_s=paths.delay_s,

@@ -6,42 +6,12 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from meshtwin.propagation.wideband import wideband_channel
+
 __all__ = ["KT_MW_PER_HZ", "measure_beam_powers", "wideband_channel"]
 
 #: Boltzmann constant times the reference temperature 290 K, in mW/Hz (-174 dBm/Hz).
 KT_MW_PER_HZ = 1.380649e-23 * 290.0 * 1e3
-
-
-def wideband_channel(
-    coefficients: NDArray, delay_s: NDArray, bandwidth_hz: float, subcarriers: int
-) -> NDArray:
-    """Per-element channel at ``subcarriers`` frequencies spread evenly over the band.
-
-    h_n(f_m) = sum_p c_np exp(-j 2 pi f_m (tau_p - tau_min)), f_m = (m - (M - 1) / 2) B / M
-    (baseband offsets from the carrier, where the coefficients c_np already hold the carrier
-    phase). With M = 1 this is the narrowband channel sum_p c_np.
-
-    Parameters
-    ----------
-    coefficients : ndarray, shape (num_antennas, num_paths), complex
-        Per-element, per-path coefficients at the carrier.
-    delay_s : ndarray, shape (num_paths,)
-        Path delays [s].
-    bandwidth_hz : float
-        Measured bandwidth B [Hz].
-    subcarriers : int
-        Frequencies M >= 1.
-
-    Returns
-    -------
-    ndarray, shape (subcarriers, num_antennas), complex
-    """
-    m = int(subcarriers)
-    f_hz = (np.arange(m) - (m - 1) / 2.0) * (float(bandwidth_hz) / m)
-    tau = np.asarray(delay_s, dtype=np.float64)
-    rel = tau - tau.min() if tau.size else tau
-    phase = np.exp(-2j * np.pi * f_hz[:, None] * rel[None, :])  # (M, num_paths)
-    return phase @ np.asarray(coefficients).T
 
 
 def measure_beam_powers(
