@@ -193,6 +193,9 @@ def demo_config(scenario_set: str = "default") -> BenchmarkConfig:
     return BenchmarkConfig(
         scenarios=scenario_files(scenario_set),
         stride=DEMO_STRIDE,
+        # the twin measures beam power as the set's receiver does: wideband in the default set,
+        # at the carrier in the harsh set (its scenarios' radio.subcarriers is 1)
+        mesh_subcarriers=MEASUREMENT_SUBCARRIERS if scenario_set == "default" else 1,
         image_size=(320, 180),
         calibration=40,
         seeds=2,
