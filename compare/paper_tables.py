@@ -18,6 +18,7 @@ from tqdm import tqdm
 
 from meshtwin.benchmark import BenchmarkConfig, method_names, run_benchmark, scenario_files
 from meshtwin.benchmark.protocol import SCENARIO_SETS
+from meshtwin.constants import MEASUREMENT_SUBCARRIERS
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -74,6 +75,13 @@ def main(argv=None) -> int:
         help="override the ground truth's max depth (tiny runs only)",
     )
     p.add_argument("--mesh-rays", type=int, default=200_000, help="mesh-mode rays per UE")
+    p.add_argument(
+        "--mesh-subcarriers",
+        type=int,
+        default=None,
+        help="frequencies the mesh mode averages beam powers over (default: 32 for the default "
+        "set's wideband receiver, 1 for the harsh set's narrowband one)",
+    )
     p.add_argument("--material-samples", type=int, default=10)
     p.add_argument("--material-iterations", type=int, default=15)
     p.add_argument("--sgd-epochs", type=int, default=3000)
@@ -94,6 +102,8 @@ def main(argv=None) -> int:
         ground_truth_samples_per_src=a.ground_truth_rays,
         ground_truth_max_depth=a.ground_truth_depth,
         mesh_samples_per_src=a.mesh_rays,
+        mesh_subcarriers=a.mesh_subcarriers
+        or (MEASUREMENT_SUBCARRIERS if a.scenario_set == "default" else 1),
         material_samples=a.material_samples,
         material_iterations=a.material_iterations,
         sgd_epochs=a.sgd_epochs,
