@@ -383,6 +383,9 @@ def _meshing(**kw):
     return MeshingConfig(**kw)
 
 
+#: Every completion step of a per-frame twin.
+_ALL = {"completion": "amodal", "ue_body": True, "ue_from_image": True}
+
 #: The completion steps of the ladder: (row suffix, site twin, MeshingConfig fields).
 COMPLETION_STEPS = (
     ("", False, {}),
@@ -390,6 +393,8 @@ COMPLETION_STEPS = (
     ("+amodal", False, {"completion": "amodal"}),
     ("+amodal+ue_body", False, {"completion": "amodal", "ue_body": True}),
     ("+site+amodal+ue_body", True, {"completion": "amodal", "ue_body": True}),
+    ("+ue_image", False, {"ue_from_image": True}),
+    ("+amodal+ue_body+ue_image", False, _ALL),
 )
 
 
@@ -405,9 +410,7 @@ def _completion_row(perception: str, site: bool, fields: dict):
 for _suffix, _site, _fields in COMPLETION_STEPS:
     register_row(f"oracle{_suffix}")(_completion_row("oracle", _site, _fields))
 register_row("noisy_mild")(_completion_row("noisy", False, {}))
-register_row("noisy_mild+all")(
-    _completion_row("noisy", True, {"completion": "amodal", "ue_body": True})
-)
+register_row("noisy_mild+all")(_completion_row("noisy", False, _ALL))
 
 
 @register_row("gps_los")

@@ -119,6 +119,9 @@ class BenchmarkConfig:
         visible per-frame twin.
     mesh_ue_body : bool
         Add the UE's own car below its antenna to the mesh rows' twins.
+    mesh_ue_from_image : bool
+        Place the mesh rows' UE antenna on the camera ray through its identified car (the
+        direction from the image, the range from the GPS fix).
     mesh_subcarriers : int
         Frequencies the mesh mode averages its beam powers over, across
         :data:`~meshtwin.constants.MEASUREMENT_BANDWIDTH_HZ` (as the receiver measures them);
@@ -153,6 +156,7 @@ class BenchmarkConfig:
     mesh_samples_per_src: int = 200_000
     mesh_completion: str = "amodal"
     mesh_ue_body: bool = True
+    mesh_ue_from_image: bool = True
     mesh_subcarriers: int = MEASUREMENT_SUBCARRIERS
     material_samples: int = 10
     material_iterations: int = 15

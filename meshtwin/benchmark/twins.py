@@ -107,7 +107,11 @@ def meshing_config(cfg: BenchmarkConfig):
     """The meshing of the twins of the DT rows (completion steps of the run)."""
     from meshtwin.reconstruct.meshing import MeshingConfig
 
-    return MeshingConfig(completion=cfg.mesh_completion, ue_body=cfg.mesh_ue_body)
+    return MeshingConfig(
+        completion=cfg.mesh_completion,
+        ue_body=cfg.mesh_ue_body,
+        ue_from_image=cfg.mesh_ue_from_image,
+    )
 
 
 def simulate_twins(
@@ -144,7 +148,7 @@ def simulate_twins(
     l2, l1 = data.l2, data.l1
     sim_cfg = mesh_sim_config(cfg) if use_mesh else None
     meshing = meshing_config(cfg)
-    completed = meshing.completion != "visible" or meshing.ue_body
+    completed = meshing.completion != "visible" or meshing.ue_body or meshing.ue_from_image
     twins, point, mesh, rank2, rank1 = {}, {}, {}, {}, {}
     frame2, frame1 = {}, {}
     flags = {"ue_inside_mesh": 0, "no_paths": 0}

@@ -39,6 +39,7 @@ __all__ = [
     "object_points",
     "point_reflector",
     "range_image",
+    "ue_on_camera_ray",
 ]
 
 #: Class whose paper reflectance (tree 0.3, car 1.0, pole 0.6) each detected class uses. The paper
@@ -94,6 +95,44 @@ def point_reflector(points_m: NDArray, class_name: str, bs: BSPose) -> PointRefl
         return None
     pos = points_m.mean(axis=0)
     return PointReflector(pos, float(bs.azimuth_deg(pos[None])[0]), REFLECTANCE_BY_CLASS[key])
+
+
+def ue_on_camera_ray(points_m: NDArray, fix_m: NDArray, eye_m: NDArray) -> NDArray:
+    """The UE antenna moved onto the camera ray through its car's visible points.
+
+    The image fixes the car's direction from the camera to a fraction of a degree; a GPS fix is
+    off by metres, degrees at street range. The antenna is placed on the horizontal ray from the
+    camera through the centroid of the car's visible points, at the GPS fix's horizontal range
+    from the camera and the fix's height.
+
+    Parameters
+    ----------
+    points_m : ndarray, shape (n, 3)
+        The UE car's visible points, ENU [m].
+    fix_m : ndarray, shape (3,)
+        The UE antenna from the GPS fix, ENU [m].
+    eye_m : ndarray, shape (3,)
+        The camera centre, ENU [m].
+
+    Returns
+    -------
+    ndarray, shape (3,)
+
+    Examples
+    --------
+    >>> p = np.array([[10.0, 1.0, 1.0], [10.0, -1.0, 1.0]])  # a car straight ahead (east)
+    >>> ue_on_camera_ray(p, np.array([0.0, 10.0, 1.6]), np.zeros(3)).round(6).tolist()
+    [10.0, 0.0, 1.6]
+    """
+    fix = np.asarray(fix_m, dtype=np.float64)
+    eye = np.asarray(eye_m, dtype=np.float64)
+    ray = np.asarray(points_m, dtype=np.float64)[:, :2].mean(axis=0) - eye[:2]
+    norm = float(np.linalg.norm(ray))
+    if norm == 0.0 or not np.isfinite(norm):
+        return fix
+    rng = float(np.linalg.norm(fix[:2] - eye[:2]))
+    xy = eye[:2] + ray / norm * rng
+    return np.array([xy[0], xy[1], fix[2]])
 
 
 def identify_ue(
@@ -188,6 +227,8 @@ def build_twin(
     classes = {inst.instance_id: inst.class_name for inst in perception.instances}
     candidates = {k: p for k, p in points.items() if classes.get(k) in UE_VEHICLE_CLASSES}
     ue_id, ue_dist = _locate_ue(candidates, ue_xyz, camera, notes)
+    if meshing.ue_from_image and ue_id is not None:
+        ue_xyz = ue_on_camera_ray(points[ue_id], ue_xyz, camera.pose.position_m)
     timings["reconstruction"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()

@@ -105,6 +105,10 @@ class MeshingConfig:
         ``"visible"`` (default): the meshes of the visible surfaces only. ``"amodal"``: vehicles,
         buildings and trees completed from class priors (:mod:`meshtwin.reconstruct.completion`);
         their visible meshes stay on the objects (``TwinObject.visible_mesh``).
+    ue_from_image : bool
+        Move the UE antenna onto the camera ray through its identified car, at the GPS fix's
+        range (:func:`meshtwin.reconstruct.build.ue_on_camera_ray`): the image gives the
+        direction to a fraction of a degree, the fix only to a few. Default False.
     ue_body : bool
         Add the UE's own car, a car-sized box below the UE antenna, to the twin and its radio
         scene (:func:`meshtwin.reconstruct.completion.ue_body_object`). Default False.
@@ -120,6 +124,7 @@ class MeshingConfig:
     min_pixels: int = 12
     completion: str = "visible"
     ue_body: bool = False
+    ue_from_image: bool = False
 
     def __post_init__(self) -> None:
         if self.method not in ("grid", "box"):
