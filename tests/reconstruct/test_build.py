@@ -201,3 +201,18 @@ def test_solids_and_boxes_are_closed(make_twin, config):
         if o.mesh.method in ("grid+solid", "box", "cylinder"):
             closed += m.is_watertight
     assert closed >= 0.8 * sum(o.mesh is not None for o in twin.objects)
+
+
+def test_the_ue_antenna_moves_onto_the_camera_ray_of_its_car(make_twin, tiny_ds):
+    plain = make_twin(sample=2)
+    moved = make_twin(sample=2, meshing=MeshingConfig(ue_from_image=True))
+    assert plain.ue_seen and moved.ue_seen
+    eye = moved.camera.pose.position_m
+    car = next(o for o in moved.objects if o.object_id == moved.ue_object_id)
+    ray = car.points_m[:, :2].mean(axis=0) - eye[:2]
+    to_ue = moved.ue_position_m[:2] - eye[:2]
+    # on the car's ray, at the GPS fix's range and height
+    sin = (ray[0] * to_ue[1] - ray[1] * to_ue[0]) / (np.linalg.norm(ray) * np.linalg.norm(to_ue))
+    assert abs(sin) < 1e-9 and ray @ to_ue > 0
+    assert np.linalg.norm(to_ue) == pytest.approx(np.linalg.norm(plain.ue_position_m[:2] - eye[:2]))
+    assert moved.ue_position_m[2] == plain.ue_position_m[2]
