@@ -12,6 +12,7 @@ be regenerated from what is in the repository.
 from __future__ import annotations
 
 import argparse
+import json
 import re
 import shutil
 import sys
@@ -60,6 +61,14 @@ def main(argv=None) -> int:
         metavar="TITLE=RESULTS_JSON",
         help="a section title and the results.json it shows (in page order)",
     )
+    p.add_argument(
+        "--fidelity",
+        nargs="*",
+        type=_run,
+        default=[],
+        metavar="TITLE=FIDELITY_JSON",
+        help="fidelity ladders (compare/fidelity.py's fidelity.json) shown after the runs",
+    )
     p.add_argument("--out", default="docs/results.md", help="the page to write (docs/results.md)")
     a = p.parse_args(argv)
     out = Path(a.out)
@@ -76,8 +85,23 @@ def main(argv=None) -> int:
         if path.resolve() != kept.resolve():
             shutil.copyfile(path, kept)
         runs.append((title, results))
+    from meshtwin.benchmark.fidelity_report import fidelity_markdown
+
+    page = render(runs)
+    for title, path in a.fidelity:
+        try:
+            record = json.loads(path.read_text(encoding="utf-8"))
+            table = fidelity_markdown(record)
+        except (OSError, ValueError, KeyError) as err:
+            print(f"results_doc: {path}: not a fidelity.json: {err}", file=sys.stderr)
+            return 2
+        store.mkdir(parents=True, exist_ok=True)
+        kept = store / f"{_slug(title)}.json"
+        if path.resolve() != kept.resolve():
+            shutil.copyfile(path, kept)
+        page += f"\n## {title}\n\n{table.strip()}\n"
     with atomic_write(out) as f:
-        f.write(render(runs))
+        f.write(page)
     print(f"results_doc: wrote {out} ({len(runs)} run(s))")
     return 0
 

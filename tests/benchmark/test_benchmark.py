@@ -157,3 +157,18 @@ def test_explain_script(tiny_run, tmp_path):
     assert _script("explain").main(argv) == 0
     assert (tmp_path / "explain.png").stat().st_size > 5000
     assert (tmp_path / "explain_map.png").stat().st_size > 5000
+
+
+def test_results_doc_is_generated_from_results_json(tiny_run, tmp_path):
+    out, _, _ = tiny_run
+    page = tmp_path / "docs" / "results.md"
+    argv = [f"Tiny run={out / 'results.json'}", "--out", str(page)]
+    assert _script("results_doc").main(argv) == 0
+    text = page.read_text()
+    assert "## Tiny run" in text and "Table I" in text and "do not edit by hand" in text
+    kept = json.loads((tmp_path / "docs" / "results" / "tiny-run.json").read_text())
+    assert kept == json.loads((out / "results.json").read_text())
+    bad = tmp_path / "bad.json"
+    bad.write_text("[1, 2]")
+    assert _script("results_doc").main([f"Bad={bad}", "--out", str(page)]) == 2
+    assert page.read_text() == text  # the page was not touched
