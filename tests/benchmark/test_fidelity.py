@@ -64,8 +64,12 @@ def ladder(tiny_dataset, tiny_file, tmp_path_factory):
 def test_the_json_has_the_documented_shape(ladder, capsys):
     record = json.loads((ladder / "fidelity.json").read_text())
     assert set(record) >= {"rows", "samples", "settings"}
-    assert [r["name"] for r in record["rows"]] == list(row_names())[:5]
-    assert list(row_names())[:5] == ["ceiling", "true_world", "oracle", "noisy_mild", "gps_los"]
+    names = [r["name"] for r in record["rows"]]
+    assert names == [n for n in row_names() if n in names]  # ladder order
+    expected = ["ceiling", "true_world", "oracle", "oracle+site", "oracle+amodal"]
+    expected += ["oracle+amodal+ue_body", "oracle+site+amodal+ue_body", "oracle+ue_image"]
+    expected += ["oracle+amodal+ue_body+ue_image", "noisy_mild", "noisy_mild+all", "gps_los"]
+    assert names == expected
     keys = {"name", "n", "dba", "top1", "p50_top1_db", "p95_top1_db", "dba_by_condition"}
     for r in record["rows"]:
         assert set(r) == keys
