@@ -228,7 +228,8 @@ def write_report(results: dict, out: str | Path) -> Path:
         with atomic_write(out / f"{key}.csv") as f:
             f.write(buf.getvalue())
     _bar_chart(results, out / "dba.png")
-    figures = tuple(f for f in ("dba.png", "explain.png", "explain_map.png") if (out / f).is_file())
+    names = ("dba.png", "explain.png", "view/top.png", "view/side.png", "view/camera.png")
+    figures = tuple(f for f in names if (out / f).is_file())
     with atomic_write(out / "report.md") as f:
         f.write("# meshtwin benchmark report\n\n" + results_markdown(results, 2, figures))
     return out / "report.md"

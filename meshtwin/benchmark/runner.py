@@ -163,3 +163,12 @@ def _explain(ctx: MethodContext, ranked: dict[str, MethodRankings]) -> None:
         mesh_res,
         title=f"{name}, sample {int(ds.index[row])}",
     )
+    from meshtwin.view import draw_views
+
+    draw_views(
+        twins.twins[key],
+        mesh_res,
+        ctx.out / "view",
+        rgb,
+        f"{name}, sample {int(ds.index[row])}",
+    )

@@ -224,9 +224,7 @@ def build_twin(
     points = object_points(perception, camera)
     ue_xyz = latlon_to_enu(ue_ll[0], ue_ll[1], ref[0], ref[1])
     ue_xyz = np.array([ue_xyz[0], ue_xyz[1], float(site.ue_antenna_height_m)])
-    classes = {inst.instance_id: inst.class_name for inst in perception.instances}
-    candidates = {k: p for k, p in points.items() if classes.get(k) in UE_VEHICLE_CLASSES}
-    ue_id, ue_dist = _locate_ue(candidates, ue_xyz, camera, notes)
+    ue_id, ue_dist = _locate_ue(_car_like(points, perception), ue_xyz, camera, notes)
     if meshing.ue_from_image and ue_id is not None:
         ue_xyz = ue_on_camera_ray(points[ue_id], ue_xyz, camera.pose.position_m)
     timings["reconstruction"] = time.perf_counter() - t0
@@ -296,6 +294,12 @@ def build_twin(
         ue_object_id=ue_id,
         info=info,
     )
+
+
+def _car_like(points: dict[int, NDArray], perception: PerceptionResult) -> dict[int, NDArray]:
+    """The objects whose class the UE's own vehicle can have (:data:`UE_VEHICLE_CLASSES`)."""
+    classes = {inst.instance_id: inst.class_name for inst in perception.instances}
+    return {k: p for k, p in points.items() if classes.get(k) in UE_VEHICLE_CLASSES}
 
 
 def _locate_ue(

@@ -7,13 +7,20 @@
 """
 
 from meshtwin.view.layout import DrawnPath, Extent, plan_extents, select_paths, view_extent
-from meshtwin.view.write import CSV_COLUMNS, ViewReport, find_camera_image, write_views
+from meshtwin.view.write import (
+    CSV_COLUMNS,
+    ViewReport,
+    draw_views,
+    find_camera_image,
+    write_views,
+)
 
 __all__ = [
     "CSV_COLUMNS",
     "DrawnPath",
     "Extent",
     "ViewReport",
+    "draw_views",
     "find_camera_image",
     "plan_extents",
     "select_paths",

@@ -180,16 +180,13 @@ def write_views(
     FileNotFoundError, ValueError
         Not a saved twin or not a simulation folder; a bad ``image_path``.
     """
-    from meshtwin._plot import save_figure
     from meshtwin.simulate_run import read_simulation
     from meshtwin.twin import DigitalTwin
-    from meshtwin.view import figures, layout
 
     if int(num_paths) < 0:
         raise ValueError(f"num_paths must be >= 0, got {num_paths}")
     twin = DigitalTwin.load(twin_dir)
     result = None if sim_dir is None else read_simulation(sim_dir)
-    paths = layout.select_paths(twin, result, int(num_paths))
     if image_path is not None:
         from PIL import Image
 
@@ -202,6 +199,41 @@ def write_views(
             raise ValueError(f"image {str(image_path)!r} is not the camera's size")
     else:
         image, where = find_camera_image(twin)
+    return draw_views(twin, result, out_dir, image, where, int(num_paths), margin_m, sim_dir)
+
+
+def draw_views(
+    twin,
+    result,
+    out_dir: str | os.PathLike[str],
+    image: NDArray | None,
+    where: str,
+    num_paths: int = 5,
+    margin_m: float = 5.0,
+    sim_dir=None,
+) -> ViewReport:
+    """The figures of :func:`write_views` from objects in memory (e.g. the benchmark's
+    explained sample).
+
+    Parameters
+    ----------
+    twin : DigitalTwin
+    result : SimulationResult or None
+        A simulation of the twin; None draws no paths.
+    out_dir : str or PathLike
+    image : ndarray, shape (H, W, 3), uint8, or None
+        The camera image; None draws a grey canvas.
+    where : str
+        Where the image came from (shown in the figure).
+    num_paths : int
+    margin_m : float
+    sim_dir : str or PathLike, optional
+        The simulation's folder, named in the notes.
+    """
+    from meshtwin._plot import save_figure
+    from meshtwin.view import figures, layout
+
+    paths = layout.select_paths(twin, result, int(num_paths))
     top, side = layout.plan_extents(twin, paths, margin_m)
     line, notes = _result_note(sim_dir, result, paths)
     if image is None:

@@ -88,9 +88,10 @@ def test_tables_report_and_figures_are_written(tiny_run):
     report = (out / "report.md").read_text()
     assert "Table I" in report and "real DeepSense 6G data" in report
     assert "random weights" in report
-    for png in ("dba.png", "explain.png", "explain_map.png"):
+    for png in ("dba.png", "explain.png", "explain_map.png", "view/top.png", "view/side.png"):
         assert (out / png).stat().st_size > 5000
-    assert "explain.png" in report
+    assert (out / "view" / "paths.csv").is_file()
+    assert "explain.png" in report and "view/top.png" in report
 
 
 def test_results_validation_names_the_problem():

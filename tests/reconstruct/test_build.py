@@ -213,6 +213,6 @@ def test_the_ue_antenna_moves_onto_the_camera_ray_of_its_car(make_twin, tiny_ds)
     to_ue = moved.ue_position_m[:2] - eye[:2]
     # on the car's ray, at the GPS fix's range and height
     sin = (ray[0] * to_ue[1] - ray[1] * to_ue[0]) / (np.linalg.norm(ray) * np.linalg.norm(to_ue))
-    assert abs(sin) < 1e-9 and ray @ to_ue > 0
+    assert abs(sin) < 1e-6 and ray @ to_ue > 0  # float64 GPS round trips: ~1e-9
     assert np.linalg.norm(to_ue) == pytest.approx(np.linalg.norm(plain.ue_position_m[:2] - eye[:2]))
     assert moved.ue_position_m[2] == plain.ue_position_m[2]
