@@ -64,6 +64,14 @@ def _parser() -> argparse.ArgumentParser:
         help="seed of the sample choice and base seed of the noisy perception (default 0)",
     )
     p.add_argument(
+        "--subcarriers",
+        type=int,
+        default=None,
+        metavar="M",
+        help="frequencies the twin rows' mesh mode averages beam powers over (default 32, the "
+        "default scenarios' wideband receiver; 1 for the harsh set's narrowband one)",
+    )
+    p.add_argument(
         "--rows",
         default=None,
         metavar="A,B,...",
@@ -85,7 +93,12 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     rows = None if a.rows is None else tuple(r.strip() for r in a.rows.split(",") if r.strip())
     settings = FidelitySettings(
-        samples=a.samples, max_depth=a.max_depth, samples_per_src=a.rays, seed=a.seed, rows=rows
+        samples=a.samples,
+        max_depth=a.max_depth,
+        samples_per_src=a.rays,
+        seed=a.seed,
+        rows=rows,
+        subcarriers=a.subcarriers,
     )
     try:
         record = run_ladder(

@@ -110,6 +110,10 @@ class FidelitySettings:
         Noise preset of the ``noisy_mild`` row.
     rows : tuple of str or None
         Rows to evaluate, in ladder order; None: every registered row.
+    subcarriers : int or None
+        Frequencies the twin rows' mesh mode averages beam powers over (as the receiver
+        measures); None: the benchmark's default (32, the default scenarios' wideband
+        receiver); 1 for a narrowband dataset such as the harsh set's.
     """
 
     samples: int
@@ -118,6 +122,7 @@ class FidelitySettings:
     seed: int = 0
     noise: str = "mild"
     rows: tuple[str, ...] | None = None
+    subcarriers: int | None = None
 
     def __post_init__(self) -> None:
         for key, lo, hi in (("max_depth", 0, 6), ("samples_per_src", 1, 10_000_000)):
@@ -173,8 +178,12 @@ class FidelityContext:
         from meshtwin.benchmark.twins import mesh_sim_config
 
         s = self.settings
+        extra = {} if s.subcarriers is None else {"mesh_subcarriers": int(s.subcarriers)}
         cfg = BenchmarkConfig(
-            scenarios=(), mesh_max_depth=s.max_depth, mesh_samples_per_src=s.samples_per_src
+            scenarios=(),
+            mesh_max_depth=s.max_depth,
+            mesh_samples_per_src=s.samples_per_src,
+            **extra,
         )
         return mesh_sim_config(cfg)
 
