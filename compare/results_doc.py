@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import re
-import shutil
 import sys
 from pathlib import Path
 
@@ -39,6 +38,14 @@ def _run(text: str) -> tuple[str, Path]:
     if not sep or not title.strip() or not path.strip():
         raise argparse.ArgumentTypeError(f"expected TITLE=RESULTS_JSON, got {text!r}")
     return title.strip(), Path(path.strip())
+
+
+def _keep(path: Path, kept: Path) -> None:
+    """Copy a run's JSON next to the page (atomically; nothing when it is already there)."""
+    if path.resolve() != kept.resolve():
+        kept.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_write(kept) as f:
+            f.write(path.read_text(encoding="utf-8"))
 
 
 def render(runs: list[tuple[str, dict]], notes: dict[str, str] | None = None) -> str:
@@ -80,10 +87,7 @@ def main(argv=None) -> int:
         except ValueError as err:
             print(f"results_doc: {err}", file=sys.stderr)
             return 2
-        store.mkdir(parents=True, exist_ok=True)
-        kept = store / f"{_slug(title)}.json"
-        if path.resolve() != kept.resolve():
-            shutil.copyfile(path, kept)
+        _keep(path, store / f"{_slug(title)}.json")
         runs.append((title, results))
     from meshtwin.benchmark.fidelity_report import fidelity_markdown
 
@@ -95,10 +99,7 @@ def main(argv=None) -> int:
         except (OSError, ValueError, KeyError) as err:
             print(f"results_doc: {path}: not a fidelity.json: {err}", file=sys.stderr)
             return 2
-        store.mkdir(parents=True, exist_ok=True)
-        kept = store / f"{_slug(title)}.json"
-        if path.resolve() != kept.resolve():
-            shutil.copyfile(path, kept)
+        _keep(path, store / f"{_slug(title)}.json")
         page += f"\n## {title}\n\n{table.strip()}\n"
     with atomic_write(out) as f:
         f.write(page)
