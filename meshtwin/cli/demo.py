@@ -11,10 +11,11 @@ from meshtwin.cli._outdir import check_out, force_option
 __all__ = ["add_parser", "run"]
 
 _DESCRIPTION = """\
-Generate the four synthetic scenarios at reduced size (cached between runs),
-build twins, run every method (GPS-LoS, end-to-end, DT point, DT-Adapt, DT-mesh,
-DT-mesh-Adapt, DT-mesh-Calibrated), print the paper's three tables and write
-report.md, results.json and figures into --out.
+Generate the four synthetic scenarios at reduced size (every 6th sample, cached
+between runs), build twins, run every registered method (GPS-LoS, end-to-end, DT
+point and its adaptations, DT-mesh, DT-mesh-frame, the mesh adaptations and
+DT-mesh-Calibrated), print the paper's three tables and write report.md,
+results.json and figures into --out.
 """
 
 
