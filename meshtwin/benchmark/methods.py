@@ -12,6 +12,8 @@ beams of every test sample. Adding a method is one :func:`register` call::
 Registration order is table order. The built-in methods:
 
 ============================  ==========================================================
+``ceiling``                   not a method: the true world's noise-free beam powers
+                              (synthetic data), the best possible ranking
 ``gps_los``                   GPS-LoS: pattern value at the UE's GPS azimuth
 ``end_to_end``                ResNet-18 + GPS network trained on train + calibration
 ``dt_point``                  the paper's point-reflector twin, Eq. 2
@@ -248,6 +250,21 @@ def _profiles(ctx: MethodContext, mode: str, keys) -> NDArray:
     twins = ctx.require_twins()
     table = twins.point_profiles if mode == "point" else twins.mesh_profiles
     return np.stack([table[k] for k in keys])
+
+
+@register(
+    "ceiling", label="ceiling (true noise-free powers)", trained_on="nothing", stochastic=False
+)
+def _ceiling(ctx: MethodContext, seed: int) -> Prediction:
+    """Not a method: the true world's noise-free beam powers ranked (synthetic data only), the
+    best any twin can do against the noisy measurements."""
+    from meshtwin.benchmark.conditions import noiseless_powers
+    from meshtwin.tasks import measured_profiles, rank_from_profiles
+
+    data = ctx.data
+    p2 = np.stack([noiseless_powers(data.dataset(n), r) for n, r in data.test_keys])
+    l1 = rank_from_profiles(measured_profiles(p2, data.l2.patterns), data.l1.patterns)
+    return Prediction(Rankings(np.argsort(-p2, axis=1, kind="stable"), l1))
 
 
 @register("gps_los", label="GPS-LoS", trained_on="nothing", stochastic=False)

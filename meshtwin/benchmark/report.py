@@ -197,6 +197,20 @@ def results_markdown(results: dict, heading_level: int = 2, figures: tuple[str, 
     if figures:
         parts.append(f"{h} Figures")
         parts += [f"![{Path(f).stem}]({f})" for f in figures]
+    by_cond = results.get("dba_by_condition")
+    if by_cond:
+        conds = ("los", "blocked", "in_view", "out_of_view", "beyond_coverage")
+        rows = [
+            [_label(m), *("n/a" if c.get(k) is None else f"{c[k]:.3f}" for k in conds)]
+            for m, c in by_cond.items()
+        ]
+        head = ["method", "LoS", "LoS blocked", "UE in view", "UE out of view", "beyond coverage"]
+        parts += [
+            f"{h} DBA by condition (all test samples)",
+            "Line of sight from the ground truth; view and coverage from the UE's true azimuth "
+            "against half the camera's field of view and the regular beams' steering span.",
+            _markdown(head, rows),
+        ]
     if results.get("realism"):
         from meshtwin.benchmark.realism import realism_markdown
 

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from meshtwin.beams.hardware import codebook_properties
+from meshtwin.benchmark.conditions import sample_conditions
 from meshtwin.benchmark.methods import (
     MethodContext,
     MethodRankings,
@@ -21,7 +22,7 @@ from meshtwin.benchmark.methods import (
 from meshtwin.benchmark.protocol import BenchmarkConfig, prepare_data
 from meshtwin.benchmark.realism import scenario_realism
 from meshtwin.benchmark.results import Results
-from meshtwin.benchmark.scoring import score_methods
+from meshtwin.benchmark.scoring import dba_by_condition, score_methods
 from meshtwin.benchmark.twins import TwinPredictions, mesh_sim_config, simulate_twins
 
 __all__ = ["machine_description", "run_benchmark"]
@@ -94,6 +95,7 @@ def run_benchmark(
     timings["methods"] = sum(r.seconds_total for r in ranked)
 
     scores = score_methods(data, ranked)
+    by_condition = dba_by_condition(data, ranked, sample_conditions(data))
     results = Results(
         scenarios={
             s.name: {"seen": bool(s.seen), "n_test": int(s.test.size)} for s in data.scenarios
@@ -108,6 +110,7 @@ def run_benchmark(
             "machine": machine_description(),
             "realism": realism,
             "codebook": codebook_properties(data.l2),
+            "dba_by_condition": by_condition,
         },
     )
     if twins is not None:

@@ -8,7 +8,7 @@ import numpy as np
 from meshtwin.benchmark.methods import MethodRankings
 from meshtwin.benchmark.protocol import BenchmarkData
 
-__all__ = ["score_method", "score_methods"]
+__all__ = ["dba_by_condition", "score_method", "score_methods"]
 
 
 def _stats(values: list[float]) -> tuple[float, float]:
@@ -74,4 +74,40 @@ def score_methods(data: BenchmarkData, rankings: list[MethodRankings]) -> dict:
         cell = score_method(data, r)
         for t in tables:
             out[t][r.name] = cell[t]
+    return out
+
+
+def dba_by_condition(
+    data: BenchmarkData, rankings: list[MethodRankings], conditions: dict | None
+) -> dict:
+    """DBA of each method on the test samples of each condition (mean over runs).
+
+    Parameters
+    ----------
+    data : BenchmarkData
+    rankings : list of MethodRankings
+    conditions : dict of str -> ndarray of bool, shape (num_test,), or None
+        :func:`meshtwin.benchmark.conditions.sample_conditions`; None (real data) gives {}.
+
+    Returns
+    -------
+    dict
+        ``{method: {condition: DBA or None}}`` (None where no test sample has the condition).
+    """
+    from meshtwin.metrics import best_beam, dba_score
+
+    if conditions is None:
+        return {}
+    truth = best_beam(data.powers_test)
+    out = {}
+    for r in rankings:
+        cell = {}
+        for name, mask in conditions.items():
+            sel = mask & (truth >= 0)
+            cell[name] = (
+                None
+                if not sel.any()
+                else float(np.mean([dba_score(run.l2[sel, :3], truth[sel]) for run in r.runs]))
+            )
+        out[r.name] = cell
     return out

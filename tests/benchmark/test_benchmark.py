@@ -76,6 +76,13 @@ def test_results_have_the_documented_shape_and_ranges(tiny_run):
     assert set(on_disk["dba_std"]) == set(METHODS)
     assert on_disk["dba_std"]["gps_los"]["overall"] == 0.0
     assert any("end_to_end: seed 1" in line for line in lines)
+    # the ceiling (true noise-free powers) and the DBA split by condition
+    assert on_disk["dba"]["ceiling"]["overall"] >= on_disk["dba"]["gps_los"]["overall"]
+    by = on_disk["dba_by_condition"]
+    assert set(by) == set(METHODS)
+    for cell in by.values():
+        assert set(cell) == {"los", "blocked", "in_view", "out_of_view", "beyond_coverage"}
+        assert all(v is None or 0.0 <= v <= 1.0 for v in cell.values())
 
 
 def test_tables_report_and_figures_are_written(tiny_run):
