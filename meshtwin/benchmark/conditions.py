@@ -12,7 +12,13 @@ import json
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["CONDITIONS", "noiseless_powers", "sample_conditions"]
+__all__ = [
+    "CONDITIONS",
+    "conditions_of",
+    "dataset_conditions",
+    "noiseless_powers",
+    "sample_conditions",
+]
 
 #: The condition names, as in ``results.json["dba_by_condition"]``.
 CONDITIONS = ("los", "blocked", "in_view", "out_of_view", "beyond_coverage")
@@ -21,8 +27,50 @@ CONDITIONS = ("los", "blocked", "in_view", "out_of_view", "beyond_coverage")
 def _sidecar(ds, row: int) -> dict:
     p = ds.sidecar_paths[row]
     if p is None:
-        raise ValueError("conditions need a synthetic dataset (ground-truth sidecars)")
+        raise ValueError(
+            f"{ds.root}: row {row} has no ground-truth sidecar (not a synthetic dataset)"
+        )
     return json.loads((p / "sample.json").read_text(encoding="utf-8"))
+
+
+def conditions_of(site, ue_position_m: NDArray, los_blocked: NDArray) -> dict[str, NDArray]:
+    """The condition masks of samples from their true UE positions and blockage (the one rule).
+
+    Parameters
+    ----------
+    site : Site
+        BS pose, camera field of view (``hfov_deg``) and steering span (``l2_span_deg``).
+    ue_position_m : array_like, shape (n, 3)
+        True UE antenna positions, ENU [m].
+    los_blocked : array_like of bool, shape (n,)
+
+    Returns
+    -------
+    dict
+        ``ue_azimuth_deg`` (n,) [deg] and a bool array (n,) per key of :data:`CONDITIONS`.
+    """
+    az = site.bs.azimuth_deg(np.asarray(ue_position_m, dtype=np.float64).reshape(-1, 3))
+    blocked = np.asarray(los_blocked, dtype=bool)
+    in_view = np.abs(az) <= site.hfov_deg / 2.0
+    lo, hi = site.l2_span_deg
+    return {
+        "ue_azimuth_deg": az,
+        "los": ~blocked,
+        "blocked": blocked,
+        "in_view": in_view,
+        "out_of_view": ~in_view,
+        "beyond_coverage": (az < lo) | (az > hi),
+    }
+
+
+def dataset_conditions(ds, rows) -> dict[str, NDArray]:
+    """:func:`conditions_of` for rows of a synthetic dataset, from their sidecars."""
+    sides = [_sidecar(ds, int(r)) for r in rows]
+    return conditions_of(
+        ds.site,
+        np.array([s["ue_position_m"] for s in sides], dtype=np.float64),
+        np.array([bool(s["los_blocked"]) for s in sides]),
+    )
 
 
 def sample_conditions(data) -> dict[str, NDArray] | None:
@@ -32,25 +80,15 @@ def sample_conditions(data) -> dict[str, NDArray] | None:
     ----------
     data : BenchmarkData
     """
-    blocked, az = [], []
-    for name, row in data.test_keys:
-        ds = data.dataset(name)
-        if ds.sidecar_paths[row] is None:
+    masks = {c: [] for c in CONDITIONS}
+    for s in data.scenarios:
+        rows = [r for name, r in data.test_keys if name == s.name]
+        if any(s.ds.sidecar_paths[r] is None for r in rows):
             return None
-        side = _sidecar(ds, row)
-        blocked.append(bool(side["los_blocked"]))
-        az.append(float(ds.site.bs.azimuth_deg(np.asarray(side["ue_position_m"])[None])[0]))
-    blocked_a, az_a = np.array(blocked), np.array(az)
-    site = data.scenarios[0].ds.site
-    in_view = np.abs(az_a) <= site.hfov_deg / 2.0
-    lo, hi = site.l2_span_deg
-    return {
-        "los": ~blocked_a,
-        "blocked": blocked_a,
-        "in_view": in_view,
-        "out_of_view": ~in_view,
-        "beyond_coverage": (az_a < lo) | (az_a > hi),
-    }
+        cond = dataset_conditions(s.ds, rows)
+        for c in CONDITIONS:
+            masks[c].append(cond[c])
+    return {c: np.concatenate(m) if m else np.zeros(0, bool) for c, m in masks.items()}
 
 
 def noiseless_powers(ds, row: int) -> NDArray:

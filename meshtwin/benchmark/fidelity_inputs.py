@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from meshtwin.benchmark.conditions import CONDITIONS, conditions_of
+
 __all__ = [
     "CONDITIONS",
     "FidelityError",
@@ -19,9 +21,6 @@ __all__ = [
     "sample_conditions",
     "scenario_for_dataset",
 ]
-
-#: The condition keys of ``dba_by_condition``, in table order.
-CONDITIONS = ("los", "blocked", "in_view", "out_of_view", "beyond_coverage")
 
 
 class FidelityError(ValueError):
@@ -156,17 +155,8 @@ def sample_conditions(ds, sidecars: dict, rows: NDArray) -> dict[str, NDArray]:
     dict
         ``ue_azimuth_deg`` (n,) [deg] and a bool array (n,) per key of :data:`CONDITIONS`.
     """
-    site = ds.site
-    pos = np.array([sidecars[int(r)]["ue_position_m"] for r in rows], dtype=float).reshape(-1, 3)
-    az = site.bs.azimuth_deg(pos)
-    blocked = np.array([bool(sidecars[int(r)]["los_blocked"]) for r in rows])
-    in_view = np.abs(az) <= site.hfov_deg / 2.0
-    lo, hi = site.l2_span_deg
-    return {
-        "ue_azimuth_deg": az,
-        "los": ~blocked,
-        "blocked": blocked,
-        "in_view": in_view,
-        "out_of_view": ~in_view,
-        "beyond_coverage": (az < lo) | (az > hi),
-    }
+    return conditions_of(
+        ds.site,
+        np.array([sidecars[int(r)]["ue_position_m"] for r in rows], dtype=float),
+        np.array([bool(sidecars[int(r)]["los_blocked"]) for r in rows]),
+    )

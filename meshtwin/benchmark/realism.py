@@ -11,11 +11,9 @@ of the paper's tables it is compared with. Lighting does not enter GPS-LoS, so a
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
-from numpy.typing import NDArray
 
+from meshtwin.benchmark.conditions import dataset_conditions
 from meshtwin.benchmark.protocol import PAPER_NUMBERS
 
 __all__ = ["REAL_GPS_LOS", "realism_markdown", "scenario_realism"]
@@ -29,25 +27,6 @@ REAL_GPS_LOS = {
         for s, (p50, p95) in PAPER_NUMBERS["l2_power_loss_db"]["gps_los"].items()
     },
 }
-
-
-def _ue_azimuth_true_deg(ds) -> NDArray:
-    """Azimuth [deg] of the true UE position in the BS frame, from each sample's sidecar: (n,)."""
-    pos = []
-    for p in ds.sidecar_paths:
-        if p is None:
-            raise ValueError("realism needs a synthetic dataset (ground-truth sidecars)")
-        pos.append(json.loads((p / "sample.json").read_text(encoding="utf-8"))["ue_position_m"])
-    return ds.site.bs.azimuth_deg(np.asarray(pos, dtype=float))
-
-
-def _los_blocked(ds) -> NDArray:
-    return np.array(
-        [
-            bool(json.loads((p / "sample.json").read_text(encoding="utf-8"))["los_blocked"])
-            for p in ds.sidecar_paths
-        ]
-    )
 
 
 def scenario_realism(ds) -> dict:
@@ -75,8 +54,7 @@ def scenario_realism(ds) -> dict:
         site.l1.patterns,
         site.l2.patterns,
     )
-    az = _ue_azimuth_true_deg(ds)
-    lo, hi = site.l2_span_deg
+    cond = dataset_conditions(ds, range(len(ds)))
     best = best_beam(ds.powers)
     return {
         "n": len(ds),
@@ -89,9 +67,9 @@ def scenario_realism(ds) -> dict:
         },
         "shares": {
             "edge_best": float(np.mean((best == 0) | (best == site.l2.num_beams - 1))),
-            "beyond_coverage": float(np.mean((az < lo) | (az > hi))),
-            "out_of_view": float(np.mean(np.abs(az) > site.hfov_deg / 2.0)),
-            "los_blocked": float(np.mean(_los_blocked(ds))),
+            "beyond_coverage": float(np.mean(cond["beyond_coverage"])),
+            "out_of_view": float(np.mean(cond["out_of_view"])),
+            "los_blocked": float(np.mean(cond["blocked"])),
         },
     }
 
