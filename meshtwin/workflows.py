@@ -32,6 +32,7 @@ __all__ = [
     "codebooks_of_twin",
     "perceive",
     "read_image",
+    "sample_perception",
     "twin_for_sample",
 ]
 
@@ -410,7 +411,14 @@ def build_and_save(
 
 
 def twin_for_sample(
-    ds, row: int, perception: str = "oracle", noise: str = "mild", seed: int = 0, meshing=None
+    ds,
+    row: int,
+    perception: str = "oracle",
+    noise: str = "mild",
+    seed: int = 0,
+    meshing=None,
+    *,
+    perceived: PerceptionResult | None = None,
 ):
     """Build the twin of one dataset row (synthetic data: oracle or noisy perception).
 
@@ -428,6 +436,9 @@ def twin_for_sample(
     seed : int
         Base seed of the ``noisy`` backend; the row's sample index is added to it.
     meshing : meshtwin.reconstruct.meshing.MeshingConfig, optional
+    perceived : PerceptionResult, optional
+        The row's perception already run (:func:`sample_perception` with the same arguments),
+        to build several twins of one sample without perceiving it again.
 
     Returns
     -------
@@ -439,10 +450,9 @@ def twin_for_sample(
     from meshtwin.twin import TwinWarning
 
     site = ds.site
-    shape = (site.camera.intrinsics.height_px, site.camera.intrinsics.width_px)
-    if perception not in ("oracle", "noisy"):
-        raise BuildError(f"perception {perception!r} needs images and models; use oracle or noisy")
-    per = _sidecar_perception(ds, row, perception, noise, seed + int(ds.index[row]), shape)
+    per = perceived
+    if per is None:
+        per = sample_perception(ds, row, perception, noise, seed)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", TwinWarning)
         twin = build_twin(
@@ -459,6 +469,18 @@ def twin_for_sample(
             },
         )
     return twin
+
+
+def sample_perception(
+    ds, row: int, perception: str = "oracle", noise: str = "mild", seed: int = 0
+) -> PerceptionResult:
+    """The oracle or noisy perception of one synthetic dataset row (from its sidecars); the
+    ``noisy`` backend is seeded with ``seed`` plus the row's sample index."""
+    site = ds.site
+    shape = (site.camera.intrinsics.height_px, site.camera.intrinsics.width_px)
+    if perception not in ("oracle", "noisy"):
+        raise BuildError(f"perception {perception!r} needs images and models; use oracle or noisy")
+    return _sidecar_perception(ds, row, perception, noise, seed + int(ds.index[row]), shape)
 
 
 def codebooks_of_twin(twin, site_file: str | None = None):

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from meshtwin.beams.array import angle_grid_deg, element_gain, steering_vector
-from meshtwin.beams.codebook import Codebook, array_patterns
+from meshtwin.beams.codebook import Codebook, _check_span, array_patterns
 from meshtwin.constants import (
     DEEPSENSE_CENTRE_HPBW_DEG,
     DEEPSENSE_EDGE_BEAM_PEAKS_DB,
@@ -211,9 +211,7 @@ def _build(
 ) -> Codebook:
     if nb < 4:
         raise ValueError(f"num_beams must be at least 4 (two edge beams and two regular), got {nb}")
-    lo, hi = (float(v) for v in span_deg)
-    if not (np.isfinite(lo) and np.isfinite(hi) and -90.0 < lo < hi < 90.0):
-        raise ValueError(f"span_deg must satisfy -90 < min < max < 90 degrees, got {span_deg}")
+    lo, hi = _check_span(span_deg)
     if not 0 < centre_hpbw_deg <= edge_hpbw_deg < 180:
         raise ValueError(
             "beamwidths must satisfy 0 < centre_hpbw_deg <= edge_hpbw_deg < 180, got "

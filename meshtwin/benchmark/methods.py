@@ -245,6 +245,11 @@ def _from_profiles(profiles: NDArray, data: BenchmarkData) -> Rankings:
     )
 
 
+def _stacked(l2_rank: dict, l1_rank: dict, keys) -> Rankings:
+    """Per-sample ranks (dicts keyed by sample) stacked in ``keys`` order."""
+    return Rankings(np.stack([l2_rank[k] for k in keys]), np.stack([l1_rank[k] for k in keys]))
+
+
 def _profiles(ctx: MethodContext, mode: str, keys) -> NDArray:
     """Twin profiles (num_keys, 180) of ``mode`` (``"point"`` or ``"mesh"``)."""
     twins = ctx.require_twins()
@@ -370,13 +375,7 @@ register(
 @register("dt_mesh", label="DT-mesh", trained_on="nothing", stochastic=False, twin="mesh")
 def _dt_mesh(ctx: MethodContext, seed: int) -> Prediction:
     twins = ctx.require_twins()
-    keys = ctx.data.test_keys
-    return Prediction(
-        Rankings(
-            np.stack([twins.mesh_l2_rank[k] for k in keys]),
-            np.stack([twins.mesh_l1_rank[k] for k in keys]),
-        )
-    )
+    return Prediction(_stacked(twins.mesh_l2_rank, twins.mesh_l1_rank, ctx.data.test_keys))
 
 
 @register(
@@ -389,13 +388,7 @@ def _dt_mesh(ctx: MethodContext, seed: int) -> Prediction:
 def _dt_mesh_frame(ctx: MethodContext, seed: int) -> Prediction:
     """The ablation: the per-frame twin of visible surfaces only (no completion, no UE body)."""
     twins = ctx.require_twins()
-    keys = ctx.data.test_keys
-    return Prediction(
-        Rankings(
-            np.stack([twins.frame_l2_rank[k] for k in keys]),
-            np.stack([twins.frame_l1_rank[k] for k in keys]),
-        )
-    )
+    return Prediction(_stacked(twins.frame_l2_rank, twins.frame_l1_rank, ctx.data.test_keys))
 
 
 register(

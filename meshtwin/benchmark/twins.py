@@ -143,7 +143,7 @@ def simulate_twins(
         Also simulate the per-frame visible-surface twin in mesh mode (``dt_mesh_frame``).
     """
     from meshtwin.propagation.point_reflector import simulate_point
-    from meshtwin.workflows import twin_for_sample
+    from meshtwin.workflows import sample_perception, twin_for_sample
 
     l2, l1 = data.l2, data.l1
     sim_cfg = mesh_sim_config(cfg) if use_mesh else None
@@ -158,10 +158,12 @@ def simulate_twins(
         for r in wrap(rows, desc=f"twins {s.name}"):
             key: SampleKey = (s.name, int(r))
             ta = time.perf_counter()
-            frame_twin = twin_for_sample(s.ds, int(r), cfg.perception, cfg.noise, 0)
+            per = sample_perception(s.ds, int(r), cfg.perception, cfg.noise, 0)
+            args = (s.ds, int(r), cfg.perception, cfg.noise, 0)
+            frame_twin = twin_for_sample(*args, perceived=per)
             twin = frame_twin
             if completed and use_mesh:
-                twin = twin_for_sample(s.ds, int(r), cfg.perception, cfg.noise, 0, meshing=meshing)
+                twin = twin_for_sample(*args, meshing=meshing, perceived=per)
             twins[key] = twin
             tb = time.perf_counter()
             point[key] = simulate_point(frame_twin, l2.patterns, l1.patterns).profile

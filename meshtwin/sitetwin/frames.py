@@ -84,17 +84,13 @@ def perceive_rows(
     -------
     list of PerceptionResult
     """
-    from meshtwin.workflows import BuildError, _onnx_perception, _sidecar_perception, read_image
+    from meshtwin.workflows import BuildError, _onnx_perception, read_image, sample_perception
 
     site = ds.site
     if site is None:
         raise BuildError(f"{ds.root}: no site.json; give the site file with --site")
-    shape = (site.camera.intrinsics.height_px, site.camera.intrinsics.width_px)
     if perception in ("oracle", "noisy"):
-        return [
-            _sidecar_perception(ds, int(r), perception, noise, seed + int(ds.index[r]), shape)
-            for r in rows
-        ]
+        return [sample_perception(ds, int(r), perception, noise, seed) for r in rows]
     if perception != "onnx":
         raise BuildError(f"unknown perception backend {perception!r}; use oracle, noisy or onnx")
     backend = _onnx_perception(models, site)
