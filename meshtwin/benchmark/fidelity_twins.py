@@ -58,28 +58,18 @@ def mesh_twin_rankings(
 
     ``site``: build the twin on a site twin of earlier frames; ``meshing``: a
     :class:`~meshtwin.reconstruct.meshing.MeshingConfig` (completion steps)."""
-    from meshtwin.propagation.point_reflector import simulate_point
-    from meshtwin.propagation.sionna_mesh import MeshSimulator, UEInsideMeshError
-    from meshtwin.tasks import rank_from_profiles
+    from meshtwin.benchmark.twins import mesh_ranks
 
     l2, l1 = ctx.ds.site.l2, ctx.ds.site.l1
     sim_cfg = ctx.mesh_sim_config()
     make = _site_frame_twin if site else _frame_twin
+    flags = {"ue_inside_mesh": 0, "no_paths": 0}
     out = []
     for r in rows:
         twin = make(ctx, int(r), perception, noise, meshing)
         ctx.notes.setdefault(int(r), {})[f"{ctx.current}_ue_seen"] = bool(twin.ue_seen)
-        try:
-            res = MeshSimulator(twin, l2, l1, sim_cfg).simulate()
-        except UEInsideMeshError:
-            ctx.count("ue_inside_mesh")
-            res = None
-        if res is not None and res.num_paths == 0:
-            ctx.count("no_paths")
-            res = None
-        if res is None:
-            profile = simulate_point(twin, l2.patterns, l1.patterns).profile
-            out.append(rank_from_profiles(profile[None], l2.patterns)[0])
-        else:
-            out.append(np.argsort(-res.l2_powers, kind="stable"))
+        out.append(mesh_ranks(twin, l2, l1, sim_cfg, None, flags)[1])
+    for key, n in flags.items():
+        for _ in range(n):
+            ctx.count(key)
     return np.stack(out)

@@ -17,7 +17,13 @@ from numpy.typing import NDArray
 
 from meshtwin.benchmark.protocol import BenchmarkConfig, BenchmarkData, SampleKey
 
-__all__ = ["TwinPredictions", "mesh_sim_config", "meshing_config", "simulate_twins"]
+__all__ = [
+    "TwinPredictions",
+    "mesh_ranks",
+    "mesh_sim_config",
+    "meshing_config",
+    "simulate_twins",
+]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -83,9 +89,12 @@ def _ranks_of_profile(profile: NDArray, l2, l1) -> tuple[NDArray, NDArray]:
     )
 
 
-def _mesh_ranks(twin, l2, l1, sim_cfg, point_profile, flags):
+def mesh_ranks(twin, l2, l1, sim_cfg, point_profile, flags: dict):
     """(profile, L2 ranks, L1 ranks) of a twin in mesh mode, with the documented fallback to the
-    point profile (counted in ``flags``)."""
+    point-mode profile where the mesh mode cannot run or finds no path (counted in ``flags``:
+    ``ue_inside_mesh``, ``no_paths``). ``point_profile`` (180,), or None to simulate it only when
+    the fallback needs it."""
+    from meshtwin.propagation.point_reflector import simulate_point
     from meshtwin.propagation.sionna_mesh import MeshSimulator, UEInsideMeshError
 
     try:
@@ -95,6 +104,8 @@ def _mesh_ranks(twin, l2, l1, sim_cfg, point_profile, flags):
         res = None
     if res is None or res.num_paths == 0:
         flags["no_paths"] += int(res is not None)
+        if point_profile is None:
+            point_profile = simulate_point(twin, l2.patterns, l1.patterns).profile
         return (point_profile, *_ranks_of_profile(point_profile, l2, l1))
     return (
         res.profile,
@@ -172,16 +183,14 @@ def simulate_twins(
             seconds["point"] += tc - tb
             if not use_mesh:
                 continue
-            mesh[key], rank2[key], rank1[key] = _mesh_ranks(
-                twin, l2, l1, sim_cfg, point[key], flags
-            )
+            mesh[key], rank2[key], rank1[key] = mesh_ranks(twin, l2, l1, sim_cfg, point[key], flags)
             td = time.perf_counter()
             seconds["mesh"] += td - tc
             if frame:
                 if twin is frame_twin:
                     frame2[key], frame1[key] = rank2[key], rank1[key]
                 else:
-                    _, frame2[key], frame1[key] = _mesh_ranks(
+                    _, frame2[key], frame1[key] = mesh_ranks(
                         frame_twin, l2, l1, sim_cfg, point[key], flags
                     )
                 seconds["mesh_frame"] += time.perf_counter() - td
