@@ -180,3 +180,32 @@ def test_results_doc_is_generated_from_results_json(tiny_run, tmp_path):
     bad.write_text("[1, 2]")
     assert _script("results_doc").main([f"Bad={bad}", "--out", str(page)]) == 2
     assert page.read_text() == text  # the page was not touched
+
+
+def test_adding_a_method_is_one_registration(tiny_run, tmp_path):
+    from meshtwin.benchmark import methods as registry
+
+    out = tmp_path / "run"  # a run of its own on the tiny run's cached data
+    out.mkdir()
+    (out / "data").symlink_to(tiny_run[0] / "data", target_is_directory=True)
+
+    @registry.register(
+        "test_reversed", label="GPS-LoS reversed", trained_on="nothing", stochastic=False
+    )
+    def _reversed(ctx, seed):
+        gps = registry.get_method("gps_los").predict(ctx, seed).rankings
+        return registry.Prediction(registry.Rankings(gps.l2[:, ::-1], gps.l1[:, ::-1]))
+
+    try:
+        with pytest.raises(ValueError, match="registered twice"):
+            registry.register("test_reversed", label="x", trained_on="nothing", stochastic=False)(
+                _reversed
+            )
+        cfg = _tiny_config(SCENES[:2], seeds=1, methods=("gps_los", "test_reversed"))
+        results = run_benchmark(cfg, out, log=lambda _: None)
+        assert set(results["dba"]) == {"gps_los", "test_reversed"}
+        assert results["dba"]["test_reversed"]["overall"] < results["dba"]["gps_los"]["overall"]
+        assert "GPS-LoS reversed" in (out / "table1_dba.md").read_text()
+    finally:
+        registry._REGISTRY.pop("test_reversed", None)
+    assert "test_reversed" not in registry.method_names()
