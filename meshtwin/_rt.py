@@ -61,6 +61,11 @@ class TraceConfig:
         Mechanisms (Sionna ``PathSolver`` switches).
     seed : int
         Seed of the ray sampling.
+    deterministic : bool
+        Use Sionna's deterministic candidate generator (``PathSolver(deterministic=True)``):
+        with the canonical path order of :func:`trace`, the same inputs give bit-identical
+        paths, whatever the thread count or what the process traced before. Without it the
+        solver may return a slightly different path set from run to run.
     """
 
     max_depth: int = 3
@@ -72,6 +77,7 @@ class TraceConfig:
     diffraction: bool = True
     edge_diffraction: bool = False
     seed: int = 1
+    deterministic: bool = True
 
     def __post_init__(self) -> None:
         if not 0 <= int(self.max_depth) <= 10:
@@ -157,6 +163,10 @@ class RTScene:
         self.scene = scene
         self.names = names
         self.id_to_index = id_to_index
+        # name -> (vertices as built, float64 (n, 3) [m], their bounding-box centre (3,) [m]):
+        # where :func:`move_objects` places objects from, so a position never depends on earlier
+        # moves (see there)
+        self.home: dict[str, tuple[NDArray, NDArray]] = {}
         # object id -> index lookup table, built once (used by every trace and ray cast)
         self._lut = np.full(max(id_to_index, default=0) + 2, -1, dtype=np.int64)
         for k, v in id_to_index.items():
@@ -296,7 +306,7 @@ def trace(
     tx.position = _point(mi, ue_position_m)
     rx.position = _point(mi, bs_position_m)
     rx.orientation = mi.Point3f(float(yaw), 0.0, 0.0)
-    solver = rt.PathSolver()
+    solver = rt.PathSolver(deterministic=bool(config.deterministic))
     paths = solver(
         rts.scene,
         max_depth=int(config.max_depth),
@@ -322,6 +332,16 @@ def trace(
     inter = paths.interactions.numpy().reshape(max(depth, 1), -1)[:, valid].T.astype(np.int64)
     objs = paths.objects.numpy().reshape(max(depth, 1), -1)[:, valid].T.astype(np.int64)
     verts = _vertices(paths, depth, valid)
+    order = canonical_path_order(tau, phi, theta, inter, objs, coeff[0])
+    coeff, tau, phi, theta, inter, objs, verts = (
+        coeff[:, order],
+        tau[order],
+        phi[order],
+        theta[order],
+        inter[order],
+        objs[order],
+        verts[order],
+    )
     keep = _unique_specular(tau, phi, theta, inter, np.abs(coeff[0]) ** 2)
     coeff, tau, phi, theta, inter, objs, verts = (
         coeff[:, keep],
@@ -350,6 +370,47 @@ def trace(
         coefficients=coeff,
         vertices_m=verts,
     )
+
+
+def canonical_path_order(
+    delay_s: NDArray,
+    phi_deg: NDArray,
+    theta_deg: NDArray,
+    interactions: NDArray,
+    objects: NDArray,
+    coefficient: NDArray,
+) -> NDArray:
+    """A permutation that sorts paths by their values alone, whatever order the solver gave.
+
+    Sionna's solver (even ``deterministic=True``) returns the same paths in a thread-dependent
+    order; sums over paths in that order differ in the last bits, and ties in
+    :func:`_unique_specular` would keep a different copy. Sorting by delay, then azimuth,
+    zenith, coefficient and the interaction/object sequence makes every later step
+    bit-reproducible.
+
+    Parameters
+    ----------
+    delay_s, phi_deg, theta_deg : ndarray, shape (n,)
+    interactions, objects : ndarray of int, shape (n, depth)
+    coefficient : ndarray of complex, shape (n,)
+        One antenna's path coefficients.
+
+    Returns
+    -------
+    ndarray of int, shape (n,)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> canonical_path_order(np.array([2.0, 1.0, 1.0]), np.array([0.0, 5.0, 3.0]),
+    ...                      np.zeros(3), np.zeros((3, 1), int), np.zeros((3, 1), int),
+    ...                      np.ones(3, complex)).tolist()
+    [2, 1, 0]
+    """
+    keys = [objects[:, k] for k in range(objects.shape[1] - 1, -1, -1)]
+    keys += [interactions[:, k] for k in range(interactions.shape[1] - 1, -1, -1)]
+    keys += [coefficient.imag, coefficient.real, theta_deg, phi_deg, delay_s]
+    return np.lexsort(keys)
 
 
 def _vertices(paths, depth: int, valid: NDArray) -> NDArray:
@@ -481,16 +542,34 @@ def read_xml_shapes(path: str | Path) -> list[tuple[str, NDArray, NDArray, tuple
 def move_objects(rts: RTScene, bbox_centres_m: dict[str, NDArray]) -> None:
     """Translate objects so that their bounding-box centres are at the given ENU points [m].
 
+    Each object is placed from the vertices it was built with (``new = built + (centre -
+    built_centre)``, in float64, then rounded once to float32), never from its current ones:
+    Sionna's ``SceneObject.position`` setter translates the current float32 vertices by a delta,
+    so their rounding errors accumulate over moves and a sample's geometry (hence its paths and
+    image) would depend on which samples the same process simulated before it.
+
     Parameters
     ----------
     rts : RTScene
     bbox_centres_m : dict of name -> ndarray, shape (3,)
     """
     import_sionna_rt()
+    import drjit as dr
     import mitsuba as mi
 
+    scene = rts.scene
+    params = scene.mi_scene_params
     for name, centre in bbox_centres_m.items():
-        rts.scene.get(name).position = _point(mi, centre)
+        key = scene.get(name).mi_mesh.id() + ".vertex_positions"
+        if name not in rts.home:
+            built = dr.unravel(mi.Point3f, params[key]).numpy().T.astype(np.float64)
+            rts.home[name] = (built, (built.min(axis=0) + built.max(axis=0)) / 2)
+        built, built_centre = rts.home[name]
+        moved = built + (np.asarray(centre, dtype=np.float64) - built_centre)
+        params[key] = mi.Float(moved.astype(np.float32).reshape(-1))
+    if bbox_centres_m:
+        params.update()
+        scene.scene_geometry_updated()
 
 
 def edit_rt_scene(

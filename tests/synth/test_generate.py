@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+from meshtwin import _rt
 from meshtwin.beams import l2_codebook, steering_vector
 from meshtwin.camera import BSPose
 from meshtwin.data import read_scenario
@@ -84,18 +85,37 @@ def _distance_to_faces(p, vertices, faces, tol=1e-6):
 
 def test_sample_is_a_pure_function_of_its_index(tiny_file):
     s = load_scenario(tiny_file)
-    warm = [gen.simulate_sample(s, i) for i in (0, 2)]
+    first = gen.simulate_sample(s, 2)
+    warm = [gen.simulate_sample(s, i) for i in (0, 1, 2)]
     gen._CONTEXTS.clear()
     fresh = gen.simulate_sample(s, 2)
-    # moving objects in a warm scene and building it afresh differ only by float32 rounding of
-    # the vertices, which shifts a few diffuse rays: within 0.1 % of the strongest beam
-    peak = warm[1].noiseless_powers_mw.max()
-    np.testing.assert_allclose(
-        fresh.noiseless_powers_mw, warm[1].noiseless_powers_mw, atol=1e-3 * peak
+    # bit for bit, whether the process simulated other samples before (moved objects), the
+    # same sample before (a warm scene) or nothing (a scene built afresh)
+    for other in (warm[2], fresh):
+        np.testing.assert_array_equal(other.powers_mw, first.powers_mw)
+        np.testing.assert_array_equal(other.noiseless_powers_mw, first.noiseless_powers_mw)
+        np.testing.assert_array_equal(other.paths.coefficients, first.paths.coefficients)
+        np.testing.assert_array_equal(other.render.rgb, first.render.rgb)
+        np.testing.assert_array_equal(other.render.range_m, first.render.range_m)
+    assert not np.array_equal(warm[0].powers_mw, first.powers_mw)
+
+
+def test_path_order_is_canonical():
+    rng = np.random.default_rng(3)
+    n = 50
+    tau = rng.choice([1e-7, 2e-7, 3e-7], n)  # ties in delay, broken by the later keys
+    phi = rng.choice([0.0, 10.0], n)
+    theta = rng.uniform(80, 100, n)
+    inter = rng.integers(0, 3, (n, 2))
+    objs = rng.integers(0, 5, (n, 2))
+    coef = rng.normal(size=n) + 1j * rng.normal(size=n)
+    ref = _rt.canonical_path_order(tau, phi, theta, inter, objs, coef)
+    perm = rng.permutation(n)
+    again = _rt.canonical_path_order(
+        tau[perm], phi[perm], theta[perm], inter[perm], objs[perm], coef[perm]
     )
-    np.testing.assert_allclose(fresh.powers_mw, warm[1].powers_mw, atol=1e-3 * peak)
-    assert np.argmax(fresh.powers_mw) == np.argmax(warm[1].powers_mw)
-    np.testing.assert_array_equal(fresh.render.instance_id, warm[1].render.instance_id)
+    np.testing.assert_array_equal(perm[again], ref)  # same paths in the same order
+    assert np.all(np.diff(tau[ref]) >= 0)
 
 
 def test_best_beam_points_at_the_ue_in_an_empty_world(tmp_path):
@@ -190,9 +210,7 @@ def test_parallel_workers_give_the_same_samples(tmp_path, tiny_file, tiny_datase
     s = load_scenario(tiny_file)
     gen.generate_scenario(s, tmp_path / "par", workers=2, chunk=1)
     a, b = read_scenario(tiny_dataset), read_scenario(tmp_path / "par")
-    # as in test_sample_is_a_pure_function_of_its_index: within 0.1 % of each sample's peak
-    peak = a.powers.max(axis=1, keepdims=True)
-    assert np.all(np.abs(a.powers - b.powers) <= 1e-3 * peak), np.abs(a.powers - b.powers).max()
+    np.testing.assert_array_equal(a.powers, b.powers)  # bit for bit
     np.testing.assert_array_equal(a.beam, b.beam)
 
 
