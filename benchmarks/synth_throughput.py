@@ -46,6 +46,7 @@ def main() -> None:
     parser.add_argument("--blockage", action="store_true", help="report line-of-sight blockage")
     args = parser.parse_args()
 
+    from meshtwin.parallel import ClusterConfig
     from meshtwin.synth.generate import generate_scenario, line_of_sight_report
     from meshtwin.synth.scenario import load_scenario
 
@@ -68,7 +69,9 @@ def main() -> None:
             thread.start()
             with tempfile.TemporaryDirectory() as tmp:
                 t0 = time.perf_counter()
-                summary = generate_scenario(s, Path(tmp) / s.name, workers=args.workers)
+                summary = generate_scenario(
+                    s, Path(tmp) / s.name, cluster=ClusterConfig(workers=args.workers)
+                )
                 wall = time.perf_counter() - t0
             stop.set()
             thread.join()

@@ -7,6 +7,7 @@ figures into --out, with the paper's own numbers (measured on the real DeepSense
 
     .venv/bin/python compare/paper_tables.py --out runs/paper            # the full benchmark
     .venv/bin/python compare/paper_tables.py --out runs/small --samples 120 --image 480x270
+    .venv/bin/python compare/paper_tables.py --out /shared/paper --scheduler tcp://10.0.0.5:8786
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from tqdm import tqdm
 
 from meshtwin.benchmark import BenchmarkConfig, method_names, run_benchmark, scenario_files
 from meshtwin.benchmark.protocol import SCENARIO_SETS
+from meshtwin.cli._common import cluster_config, cluster_options
 from meshtwin.constants import MEASUREMENT_SUBCARRIERS
 
 
@@ -27,7 +29,7 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0], parents=[cluster_options()])
     p.add_argument("--out", default="runs/paper", help="run folder (data cached in OUT/data)")
     p.add_argument(
         "--set",
@@ -87,6 +89,7 @@ def main(argv=None) -> int:
     p.add_argument("--sgd-epochs", type=int, default=3000)
     a = p.parse_args(argv)
     w, h = a.e2e_image
+    cluster = cluster_config(a)
     cfg = BenchmarkConfig(
         scenarios=tuple(a.scenarios) if a.scenarios else scenario_files(a.scenario_set),
         stride=a.stride,
@@ -107,13 +110,16 @@ def main(argv=None) -> int:
         material_samples=a.material_samples,
         material_iterations=a.material_iterations,
         sgd_epochs=a.sgd_epochs,
+        workers=cluster.workers,
+        scheduler=cluster.scheduler,
+        gather=cluster.gather,
     )
     t0 = time.perf_counter()
     run_benchmark(
         cfg,
         a.out,
         log=lambda m: print(f"paper_tables: {m}", flush=True),
-        progress=lambda it, desc="": tqdm(it, desc=desc, leave=False),
+        progress=lambda it, **kw: tqdm(it, leave=False, **kw),
     )
     print(f"paper_tables: done in {time.perf_counter() - t0:.0f} s; {a.out}/report.md")
     return 0

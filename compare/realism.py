@@ -54,10 +54,16 @@ def main(argv=None) -> int:
     )
     p.add_argument("--stride", type=int, default=6, help="keep every stride-th sample (6)")
     p.add_argument("--image", type=_size, default=(160, 90), metavar="WxH", help="image size")
-    p.add_argument("--workers", type=int, default=None, help="generation workers (default 2)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="Dask worker processes of the generation (default: one per CPU core; 1: in-process)",
+    )
     a = p.parse_args(argv)
     from meshtwin.beams.hardware import codebook_properties
     from meshtwin.data import read_scenario
+    from meshtwin.parallel import ClusterConfig
     from meshtwin.synth.generate import generate_scenario
     from meshtwin.synth.scenario import ScenarioError, load_scenario
 
@@ -76,7 +82,9 @@ def main(argv=None) -> int:
             changes["num_samples"] = a.samples
         s = s.with_overrides(**changes)
         folder = out / "data" / s.name
-        summary = generate_scenario(s, folder, workers=a.workers, stride=a.stride)
+        summary = generate_scenario(
+            s, folder, cluster=ClusterConfig(workers=a.workers), stride=a.stride
+        )
         print(
             f"realism: {s.name}: {summary['written']} generated, {summary['skipped']} reused "
             f"(every {a.stride}th of {s.num_samples})",

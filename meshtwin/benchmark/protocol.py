@@ -134,7 +134,12 @@ class BenchmarkConfig:
     sgd_epochs : int
         Epochs of the SGD fit of M.
     workers : int or None
-        Generation workers.
+        Worker processes of the Dask LocalCluster of the run's per-sample work (generation and
+        twins; default one per CPU core, 1: in this process).
+    scheduler : str or None
+        Address of a running Dask scheduler to use instead of a LocalCluster.
+    gather : bool
+        Workers return generated files for this process to write (no shared filesystem).
     methods : tuple of str or None
         Method names of :mod:`meshtwin.benchmark.methods` to run; None runs every registered
         method (results.json records the resolved tuple).
@@ -164,7 +169,15 @@ class BenchmarkConfig:
     e2e_epochs: int = 15
     sgd_epochs: int = 3000
     workers: int | None = None
+    scheduler: str | None = None
+    gather: bool = False
     methods: tuple[str, ...] | None = None
+
+    def cluster_config(self):
+        """Where the run's per-sample tasks run (:class:`meshtwin.parallel.ClusterConfig`)."""
+        from meshtwin.parallel import ClusterConfig
+
+        return ClusterConfig(workers=self.workers, scheduler=self.scheduler, gather=self.gather)
 
 
 #: Shipped scenario sets: folder under ``scenes/`` (``""`` is ``scenes/`` itself).
@@ -354,7 +367,7 @@ def _scenario_for_run(path: str, cfg: BenchmarkConfig):
 
 
 def prepare_data(
-    cfg: BenchmarkConfig, out: str | Path, log: Callable[[str], None] = print
+    cfg: BenchmarkConfig, out: str | Path, log: Callable[[str], None] = print, cluster=None
 ) -> BenchmarkData:
     """Generate (or reuse, from ``out/data``) every scenario, split it and draw the calibration.
 
@@ -365,6 +378,9 @@ def prepare_data(
         Run folder; the datasets live in ``out/data/<scenario>``.
     log : callable
         Receives one line per scenario.
+    cluster : meshtwin.parallel.Cluster, optional
+        Where the samples are generated (default: the run's :meth:`BenchmarkConfig.cluster_config`,
+        opened for this call).
     """
     from meshtwin.data import read_scenario
     from meshtwin.synth.generate import generate_scenario
@@ -379,7 +395,9 @@ def prepare_data(
             f"data: {s.name}: {len(range(0, s.num_samples, cfg.stride))} samples{thin} at "
             f"{s.image.width_px}x{s.image.height_px} ({'seen' if s.seen else 'unseen'}) -> {folder}"
         )
-        summary = generate_scenario(s, folder, workers=cfg.workers, stride=cfg.stride)
+        summary = generate_scenario(
+            s, folder, cluster=cluster or cfg.cluster_config(), stride=cfg.stride, log=log
+        )
         if summary["written"]:
             log(
                 f"data: {s.name}: generated {summary['written']} samples "

@@ -24,6 +24,7 @@ from meshtwin.benchmark.realism import scenario_realism
 from meshtwin.benchmark.results import Results
 from meshtwin.benchmark.scoring import dba_by_condition, score_methods
 from meshtwin.benchmark.twins import TwinPredictions, mesh_sim_config, simulate_twins
+from meshtwin.parallel import open_cluster
 
 __all__ = ["machine_description", "run_benchmark"]
 
@@ -76,18 +77,19 @@ def run_benchmark(
     t_start = time.perf_counter()
     timings: dict[str, float] = {}
 
-    t0 = time.perf_counter()
-    data = prepare_data(cfg, out, log)
-    realism = {s.name: scenario_realism(s.ds) for s in data.scenarios}
-    timings["data"] = time.perf_counter() - t0
+    with open_cluster(cfg.cluster_config(), log) as cluster:
+        t0 = time.perf_counter()
+        data = prepare_data(cfg, out, log, cluster=cluster)
+        realism = {s.name: scenario_realism(s.ds) for s in data.scenarios}
+        timings["data"] = time.perf_counter() - t0
 
-    t0 = time.perf_counter()
-    twins = None
-    if any(m.twin for m in methods):
-        frame = any(m.twin == "mesh_frame" for m in methods)
-        use_mesh = frame or any(m.twin == "mesh" for m in methods)
-        twins = simulate_twins(data, cfg, use_mesh, wrap, log, frame=frame)
-    timings["twins_and_simulation"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        twins = None
+        if any(m.twin for m in methods):
+            frame = any(m.twin == "mesh_frame" for m in methods)
+            use_mesh = frame or any(m.twin == "mesh" for m in methods)
+            twins = simulate_twins(data, cfg, use_mesh, wrap, log, frame=frame, cluster=cluster)
+        timings["twins_and_simulation"] = time.perf_counter() - t0
 
     out.mkdir(parents=True, exist_ok=True)
     ctx = MethodContext(cfg, data, twins, out, log, wrap)

@@ -15,14 +15,17 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from meshtwin.benchmark.protocol import BenchmarkConfig, BenchmarkData, SampleKey
+from meshtwin.benchmark.protocol import BenchmarkConfig, BenchmarkData
 
 __all__ = [
     "TwinPredictions",
+    "TwinTaskResult",
+    "TwinTaskSettings",
     "mesh_ranks",
     "mesh_sim_config",
     "meshing_config",
     "simulate_twins",
+    "twin_task",
 ]
 
 
@@ -125,6 +128,85 @@ def meshing_config(cfg: BenchmarkConfig):
     )
 
 
+@dataclasses.dataclass(frozen=True)
+class TwinTaskSettings:
+    """What every sample's twin task of a run shares (sent to each worker once).
+
+    Attributes
+    ----------
+    perception, noise : str
+        Perception backend and noise preset.
+    meshing : MeshingConfig
+        Meshing of the completed twin.
+    completed : bool
+        Build a second, completed twin for the mesh rows (else the per-frame twin serves both).
+    use_mesh, frame : bool
+        Run the mesh mode; also simulate the per-frame twin in mesh mode (``dt_mesh_frame``).
+    sim_cfg : MeshSimConfig or None
+    l2, l1 : Codebook
+    """
+
+    perception: str
+    noise: str
+    meshing: object
+    completed: bool
+    use_mesh: bool
+    frame: bool
+    sim_cfg: object
+    l2: object
+    l1: object
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class TwinTaskResult:
+    """One sample's twins and their predictions (the fields of :class:`TwinPredictions`; ranks
+    None where the mesh mode did not run); ``flags`` and ``seconds`` are this sample's."""
+
+    twin: object
+    point_profile: NDArray
+    mesh_profile: NDArray | None
+    mesh_l2_rank: NDArray | None
+    mesh_l1_rank: NDArray | None
+    frame_l2_rank: NDArray | None
+    frame_l1_rank: NDArray | None
+    flags: dict
+    seconds: dict
+
+
+def twin_task(row: int, ds, settings: TwinTaskSettings) -> TwinTaskResult:
+    """Build and simulate the twins of one dataset row: a pure function of its arguments, run
+    on a cluster worker by :func:`simulate_twins` (or in this process)."""
+    from meshtwin.propagation.point_reflector import simulate_point
+    from meshtwin.workflows import sample_perception, twin_for_sample
+
+    st = settings
+    flags = {"ue_inside_mesh": 0, "no_paths": 0}
+    seconds = {"twin": 0.0, "point": 0.0, "mesh": 0.0, "mesh_frame": 0.0}
+    ta = time.perf_counter()
+    args = (ds, int(row), st.perception, st.noise, 0)
+    per = sample_perception(*args)
+    frame_twin = twin_for_sample(*args, perceived=per)
+    twin = frame_twin
+    if st.completed and st.use_mesh:
+        twin = twin_for_sample(*args, meshing=st.meshing, perceived=per)
+    tb = time.perf_counter()
+    point = simulate_point(frame_twin, st.l2.patterns, st.l1.patterns).profile
+    tc = time.perf_counter()
+    seconds["twin"], seconds["point"] = tb - ta, tc - tb
+    mesh = rank2 = rank1 = frame2 = frame1 = None
+    if st.use_mesh:
+        mesh, rank2, rank1 = mesh_ranks(twin, st.l2, st.l1, st.sim_cfg, point, flags)
+        td = time.perf_counter()
+        seconds["mesh"] = td - tc
+        if st.frame:
+            if twin is frame_twin:
+                frame2, frame1 = rank2, rank1
+            else:
+                _, frame2, frame1 = mesh_ranks(frame_twin, st.l2, st.l1, st.sim_cfg, point, flags)
+            seconds["mesh_frame"] = time.perf_counter() - td
+    return TwinTaskResult(twin, point, mesh, rank2, rank1, frame2, frame1, flags, seconds)
+
+
 def simulate_twins(
     data: BenchmarkData,
     cfg: BenchmarkConfig,
@@ -132,13 +214,15 @@ def simulate_twins(
     wrap: Callable = lambda it, **_: it,
     log: Callable[[str], None] = print,
     frame: bool = False,
+    cluster=None,
 ) -> TwinPredictions:
     """Build and simulate the twin of every test and calibration sample.
 
     Two twins per sample when the run completes its twins (``cfg.mesh_completion`` or
     ``cfg.mesh_ue_body``): the per-frame visible-surface twin, which the point mode (the
     paper's reflectors) and the ``dt_mesh_frame`` ablation use, and the completed twin of the
-    mesh rows. Without completion both are the same twin.
+    mesh rows. Without completion both are the same twin. Each sample is one task
+    (:func:`twin_task`); the results do not depend on where the tasks ran.
 
     Parameters
     ----------
@@ -148,52 +232,53 @@ def simulate_twins(
     use_mesh : bool
         Also run the mesh mode.
     wrap : callable
-        ``wrap(iterable, desc=...)`` progress wrapper.
+        ``wrap(iterable, desc=..., total=...)`` progress wrapper, fed as tasks finish.
     log : callable
     frame : bool
         Also simulate the per-frame visible-surface twin in mesh mode (``dt_mesh_frame``).
+    cluster : meshtwin.parallel.Cluster, optional
+        Where the tasks run (default: this process).
     """
-    from meshtwin.propagation.point_reflector import simulate_point
-    from meshtwin.workflows import sample_perception, twin_for_sample
+    from meshtwin.parallel import run_tasks
 
-    l2, l1 = data.l2, data.l1
-    sim_cfg = mesh_sim_config(cfg) if use_mesh else None
     meshing = meshing_config(cfg)
     completed = meshing.completion != "visible" or meshing.ue_body or meshing.ue_from_image
+    settings = TwinTaskSettings(
+        perception=cfg.perception,
+        noise=cfg.noise,
+        meshing=meshing,
+        completed=completed,
+        use_mesh=use_mesh,
+        frame=frame,
+        sim_cfg=mesh_sim_config(cfg) if use_mesh else None,
+        l2=data.l2,
+        l1=data.l1,
+    )
     twins, point, mesh, rank2, rank1 = {}, {}, {}, {}, {}
     frame2, frame1 = {}, {}
     flags = {"ue_inside_mesh": 0, "no_paths": 0}
     seconds = {"twin": 0.0, "point": 0.0, "mesh": 0.0, "mesh_frame": 0.0}
     for s in data.scenarios:
-        rows = np.union1d(s.test, data.calibration.get(s.name, np.zeros(0, int)))
-        for r in wrap(rows, desc=f"twins {s.name}"):
-            key: SampleKey = (s.name, int(r))
-            ta = time.perf_counter()
-            per = sample_perception(s.ds, int(r), cfg.perception, cfg.noise, 0)
-            args = (s.ds, int(r), cfg.perception, cfg.noise, 0)
-            frame_twin = twin_for_sample(*args, perceived=per)
-            twin = frame_twin
-            if completed and use_mesh:
-                twin = twin_for_sample(*args, meshing=meshing, perceived=per)
-            twins[key] = twin
-            tb = time.perf_counter()
-            point[key] = simulate_point(frame_twin, l2.patterns, l1.patterns).profile
-            tc = time.perf_counter()
-            seconds["twin"] += tb - ta
-            seconds["point"] += tc - tb
-            if not use_mesh:
-                continue
-            mesh[key], rank2[key], rank1[key] = mesh_ranks(twin, l2, l1, sim_cfg, point[key], flags)
-            td = time.perf_counter()
-            seconds["mesh"] += td - tc
+        rows = [int(r) for r in np.union1d(s.test, data.calibration.get(s.name, np.zeros(0, int)))]
+        done = run_tasks(twin_task, rows, cluster, args=(s.ds, settings), key=f"twin-{s.name}")
+        by_key = {}
+        for pos, res in wrap(done, desc=f"twins {s.name}", total=len(rows)):
+            by_key[(s.name, rows[pos])] = res
+        for key in sorted(by_key):  # dicts in sample order, wherever the tasks finished
+            res = by_key[key]
+            twins[key], point[key] = res.twin, res.point_profile
+            for k in flags:
+                flags[k] += res.flags[k]
+            for k in seconds:
+                seconds[k] += res.seconds[k]
+            if use_mesh:
+                mesh[key], rank2[key], rank1[key] = (
+                    res.mesh_profile,
+                    res.mesh_l2_rank,
+                    res.mesh_l1_rank,
+                )
             if frame:
-                if twin is frame_twin:
-                    frame2[key], frame1[key] = rank2[key], rank1[key]
-                else:
-                    _, frame2[key], frame1[key] = mesh_ranks(
-                        frame_twin, l2, l1, sim_cfg, point[key], flags
-                    )
-                seconds["mesh_frame"] += time.perf_counter() - td
+                frame2[key], frame1[key] = res.frame_l2_rank, res.frame_l1_rank
     log(
         f"twins: {len(twins)} twins built and simulated"
         + (f" (completion {meshing.completion}, UE body {meshing.ue_body})" if completed else "")

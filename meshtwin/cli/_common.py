@@ -9,16 +9,21 @@ actions with the child and ``set_defaults`` would otherwise leak between command
 from __future__ import annotations
 
 import argparse
-from collections.abc import Sequence
+import contextlib
+import time
+from collections.abc import Iterator, Sequence
 
 __all__ = [
     "HelpFormatter",
     "OneLineErrorParser",
+    "cluster_config",
+    "cluster_options",
     "non_negative_int",
     "onnx_model_options",
     "out_option",
     "parse_latlon",
     "perception_options",
+    "progress_bar",
     "samples_option",
     "seed_option",
     "simulator_options",
@@ -180,3 +185,76 @@ def onnx_model_options() -> argparse.ArgumentParser:
         "building); without it geometric rules are used",
     )
     return parser
+
+
+def cluster_options() -> argparse.ArgumentParser:
+    """``--workers K``, ``--scheduler ADDRESS`` and ``--gather``: where the per-sample work runs
+    (:mod:`meshtwin.parallel`)."""
+    from meshtwin.parallel import default_workers
+
+    parser, group = _parent("parallel execution (Dask)")
+    group.add_argument(
+        "--workers",
+        type=int,
+        metavar="K",
+        help="worker processes of the Dask LocalCluster this command starts and stops "
+        f"(default: one per CPU core, {default_workers()} here); 1 runs everything in this "
+        "process, without a cluster",
+    )
+    group.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="use a running Dask cluster instead (started with `dask scheduler` and `dask "
+        "worker ADDRESS` on one or more machines), e.g. tcp://10.0.0.5:8786; --workers is then "
+        "ignored",
+    )
+    group.add_argument(
+        "--gather",
+        action="store_true",
+        help="the workers send their output files back and this process writes them (for "
+        "workers that cannot reach --out's filesystem); by default each worker writes into "
+        "--out itself, which must then be on a filesystem all workers share",
+    )
+    return parser
+
+
+def cluster_config(args: argparse.Namespace):
+    """The :class:`~meshtwin.parallel.ClusterConfig` of :func:`cluster_options`' arguments."""
+    from meshtwin.parallel import ClusterConfig
+
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers: expected an integer >= 1, got {args.workers}")
+    return ClusterConfig(workers=args.workers, scheduler=args.scheduler, gather=args.gather)
+
+
+class _RateBar:
+    """A tqdm bar whose postfix is the rate in samples per minute, measured from the first
+    update on (so neither samples skipped on resume nor the cluster's start-up count)."""
+
+    def __init__(self, bar) -> None:
+        self.bar = bar
+        self._first: tuple[float, int] | None = None
+
+    def write(self, line: str) -> None:
+        """Print a line above the bar (not through it)."""
+        self.bar.write(line)
+
+    def update(self, n: int = 1) -> None:
+        self.bar.update(n)
+        now = time.perf_counter()
+        if self._first is None:
+            self._first = (now, self.bar.n)
+            return
+        t0, n0 = self._first
+        if now > t0 and self.bar.n > n0:
+            rate = 60.0 * (self.bar.n - n0) / (now - t0)
+            self.bar.set_postfix_str(f"{rate:.1f} samples/min", refresh=False)
+
+
+@contextlib.contextmanager
+def progress_bar(total: int, desc: str) -> Iterator[_RateBar]:
+    """A progress bar of ``total`` samples; call ``.update(n)`` as samples finish."""
+    from tqdm import tqdm
+
+    with tqdm(total=total, unit="sample", desc=desc) as bar:
+        yield _RateBar(bar)

@@ -5,7 +5,13 @@ from __future__ import annotations
 import argparse
 
 from meshtwin.benchmark.protocol import DEMO_STRIDE, SCENARIO_SETS
-from meshtwin.cli._common import HelpFormatter, out_option, samples_option
+from meshtwin.cli._common import (
+    HelpFormatter,
+    cluster_config,
+    cluster_options,
+    out_option,
+    samples_option,
+)
 from meshtwin.cli._outdir import check_out, force_option
 
 __all__ = ["add_parser", "run"]
@@ -37,6 +43,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                 "take the first N samples of each scenario instead of every "
                 f"{DEMO_STRIDE}th of its samples (the default)"
             ),
+            cluster_options(),
         ],
     )
     p.add_argument(
@@ -62,7 +69,13 @@ def run(args: argparse.Namespace) -> int:
     from meshtwin.benchmark import demo_config, run_benchmark
 
     check_out(args.out, "demo", force=args.force)
-    cfg = demo_config(args.scenario_set)
+    cluster = cluster_config(args)
+    cfg = dataclasses.replace(
+        demo_config(args.scenario_set),
+        workers=cluster.workers,
+        scheduler=cluster.scheduler,
+        gather=cluster.gather,
+    )
     if args.samples:
         cfg = dataclasses.replace(cfg, samples_per_scenario=args.samples, stride=1)
     size = f"the first {args.samples}" if args.samples else f"every {cfg.stride}th of the"
@@ -75,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
         cfg,
         args.out,
         log=lambda m: print(f"meshtwin demo: {m}", flush=True),
-        progress=lambda it, desc="": tqdm(it, desc=desc, leave=False),
+        progress=lambda it, **kw: tqdm(it, leave=False, **kw),
     )
     out = Path(args.out)
     for name in ("table1_dba", "table2_l1_accuracy", "table3_l2_power_loss_db"):

@@ -5,7 +5,15 @@ from __future__ import annotations
 import argparse
 import sys
 
-from meshtwin.cli._common import HelpFormatter, out_option, samples_option, seed_option
+from meshtwin.cli._common import (
+    HelpFormatter,
+    cluster_config,
+    cluster_options,
+    out_option,
+    progress_bar,
+    samples_option,
+    seed_option,
+)
 from meshtwin.cli._outdir import check_out, force_option
 
 __all__ = ["add_parser", "run"]
@@ -22,6 +30,8 @@ interrupt loses nothing already written.
 _EPILOG = """\
 example:
   meshtwin synth scenes/synth31.json --out data/synth31 --samples 40
+  meshtwin synth scenes/synth31.json --out data/synth31 --workers 1
+  meshtwin synth scenes/synth31.json --out /shared/synth31 --scheduler tcp://10.0.0.5:8786
 """
 
 
@@ -41,6 +51,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
             force_option(),
             samples_option("number of samples (default: the scenario's)"),
             seed_option("random seed (default: the scenario's)", default=None),
+            cluster_options(),
         ],
     )
     p.add_argument(
@@ -52,20 +63,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument(
         "--height", type=int, metavar="H", help="image height in pixels (default: the scenario's)"
     )
-    p.add_argument(
-        "--workers",
-        type=int,
-        metavar="K",
-        help="worker processes (default: 2, or fewer CPU cores); 1 runs in-process",
-    )
     p.set_defaults(func=run)
     return p
 
 
 def run(args: argparse.Namespace) -> int:
     """Load the scenario with the overrides given, and generate it with a progress bar."""
-    from tqdm import tqdm
-
     from meshtwin.synth.generate import generate_scenario
     from meshtwin.synth.scenario import load_scenario
 
@@ -76,8 +79,7 @@ def run(args: argparse.Namespace) -> int:
         "image_height_px": args.height,
     }
     changes = {k: v for k, v in overrides.items() if v is not None}
-    if args.workers is not None and args.workers < 1:
-        raise ValueError(f"--workers: expected an integer >= 1, got {args.workers}")
+    cluster = cluster_config(args)
     scenario = load_scenario(args.scenario)
     if changes:
         scenario = scenario.with_overrides(**changes)
@@ -86,10 +88,10 @@ def run(args: argparse.Namespace) -> int:
         f"meshtwin synth: {scenario.name}: {scenario.num_samples} samples at "
         f"{scenario.image.width_px}x{scenario.image.height_px} -> {args.out}"
     )
-    with tqdm(total=scenario.num_samples, unit="sample", desc=scenario.name) as bar:
+    with progress_bar(scenario.num_samples, scenario.name) as bar:
         try:
             summary = generate_scenario(
-                scenario, args.out, workers=args.workers, progress=bar.update
+                scenario, args.out, cluster=cluster, progress=bar.update, log=bar.write
             )
         except KeyboardInterrupt:
             bar.close()

@@ -27,6 +27,7 @@ samples at once: they share no state but the folders (created with ``exist_ok``)
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import os
@@ -44,7 +45,7 @@ from meshtwin.data.deepsense import GROUND_TRUTH_DIR, SITE_FILE_NAME
 from meshtwin.data.site import Site, load_site, save_site
 from meshtwin.metrics import MISSING_BEAM, best_beam
 
-__all__ = ["CSV_COLUMNS", "DeepSenseWriter"]
+__all__ = ["CSV_COLUMNS", "DeepSenseWriter", "EncodedSample", "SampleEncoder"]
 
 #: Columns of the CSV written, in order.
 CSV_COLUMNS = (
@@ -99,39 +100,42 @@ def _json_default(obj: Any) -> Any:
     raise TypeError(f"Object of type {type(obj).__name__} is not JSON serializable")
 
 
-class DeepSenseWriter:
-    """Writes samples of one scenario in the DeepSense 6G layout.
+@dataclasses.dataclass(frozen=True)
+class EncodedSample:
+    """One sample's files, encoded in memory and not yet written.
+
+    Attributes
+    ----------
+    index : int
+        DeepSense sample index.
+    files : dict of str -> bytes
+        Relative path in the scenario folder -> content (image, powers, UE GPS, sidecars).
+    sidecar_names : tuple of str
+        File names of the sample's ground-truth sidecars.
+    record : dict of str -> str
+        The sample's CSV row (column -> cell text), written last.
+    """
+
+    index: int
+    files: dict
+    sidecar_names: tuple
+    record: dict
+
+
+class SampleEncoder:
+    """Validates and encodes samples of a site without touching any file.
+
+    What a Dask worker without the output folder's filesystem runs (``--gather``); the client's
+    :class:`DeepSenseWriter` then writes the :class:`EncodedSample` it returns.
 
     Parameters
     ----------
-    root : path-like
-        Scenario folder (created). Reopening an existing folder resumes it; its ``site.json``
-        and BS GPS file must then match.
-    name : str
-        Scenario name; the CSV is ``root/<name>.csv``.
     site : Site
-        Site calibration, saved as ``root/site.json``; its L2 codebook fixes the number of beams
-        and its camera the image size.
-    bs_latlon_deg : array_like, shape (2,), optional
-        BS GPS fix (latitude, longitude) [deg] to record in ``unit1/GPS_data/gps_location.txt``
-        (e.g. a noisy fix); default the site's.
     jpeg_quality : int
         JPEG quality (1..95) of images given as arrays or PIL images.
     """
 
-    def __init__(
-        self,
-        root: str | os.PathLike[str],
-        name: str,
-        site: Site,
-        bs_latlon_deg: ArrayLike | None = None,
-        jpeg_quality: int = 90,
-    ) -> None:
-        if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.\-]*", name):
-            raise ValueError(
-                f"DeepSenseWriter(name): expected a file-name-safe scenario name "
-                f"(letters, digits, '_', '.', '-'), got {name!r}"
-            )
+    def __init__(self, site: Site, jpeg_quality: int = 90) -> None:
         if not isinstance(site, Site):
             raise ValueError(f"DeepSenseWriter(site): expected a Site, got {type(site).__name__}")
         if isinstance(jpeg_quality, bool) or not isinstance(jpeg_quality, int):
@@ -140,31 +144,8 @@ class DeepSenseWriter:
             )
         if not 1 <= jpeg_quality <= 95:
             raise ValueError(f"DeepSenseWriter(jpeg_quality): expected 1..95, got {jpeg_quality}")
-        self.root = Path(os.path.abspath(root))
-        self.name = name
         self.site = site
         self.jpeg_quality = jpeg_quality
-        self.bs_latlon_deg = _check_latlon(
-            site.bs_latlon_deg if bs_latlon_deg is None else bs_latlon_deg,
-            "DeepSenseWriter(bs_latlon_deg)",
-        )
-        self.root.mkdir(parents=True, exist_ok=True)
-        self._write_static_files()
-
-    # --- paths ----------------------------------------------------------------------------------
-
-    @property
-    def csv_path(self) -> Path:
-        """``root/<name>.csv``."""
-        return self.root / f"{self.name}.csv"
-
-    def record_path(self, index: int) -> Path:
-        """Record file of sample ``index``; it exists iff the sample is finished."""
-        return self.root / RECORDS_DIR / f"sample_{index}.json"
-
-    def sidecar_dir(self, index: int) -> Path:
-        """Ground-truth sidecar folder of sample ``index``."""
-        return self.root / GROUND_TRUTH_DIR / f"sample_{index}"
 
     @staticmethod
     def relative_paths(index: int) -> dict[str, str]:
@@ -175,32 +156,6 @@ class DeepSenseWriter:
             "unit1_loc": f"./{BS_GPS_FILE}",
             "unit2_loc": f"./unit2/GPS_data/GPS_location_{index}.txt",
         }
-
-    # --- static files ---------------------------------------------------------------------------
-
-    def _write_static_files(self) -> None:
-        site_path = self.root / SITE_FILE_NAME
-        if site_path.is_file():
-            existing = load_site(site_path)
-            if existing != self.site:
-                raise ValueError(
-                    f"{site_path}: the folder was written with another site ({existing!r}); "
-                    f"expected {self.site!r}. Use a new folder or the same site."
-                )
-        else:
-            save_site(self.site, site_path)
-        gps_path = self.root / BS_GPS_FILE
-        text = _gps_text(self.bs_latlon_deg)
-        if gps_path.is_file():
-            old = gps_path.read_text(encoding="utf-8")
-            if old != text:
-                raise ValueError(
-                    f"{gps_path}: the folder was written with another BS GPS fix "
-                    f"({old.split()}); expected {text.split()}"
-                )
-        else:
-            with atomic_write(gps_path) as f:
-                f.write(text)
 
     # --- encoding (in memory, before anything is written) ---------------------------------------
 
@@ -279,7 +234,7 @@ class DeepSenseWriter:
 
     # --- samples --------------------------------------------------------------------------------
 
-    def write_sample(
+    def encode_sample(
         self,
         index: int,
         seq_index: int,
@@ -288,12 +243,8 @@ class DeepSenseWriter:
         powers: ArrayLike,
         ue_latlon_deg: ArrayLike,
         sidecars: Mapping[str, Any] | None = None,
-    ) -> dict[str, str]:
-        """Write every file of one sample, then its record.
-
-        Everything is validated and encoded in memory first; then each file is written atomically
-        and the record last. Rewriting a sample first removes its record (so a failed rewrite
-        leaves it unfinished) and any sidecar files not in ``sidecars``.
+    ) -> EncodedSample:
+        """Validate and encode every file of one sample in memory (nothing is written).
 
         Parameters
         ----------
@@ -317,8 +268,7 @@ class DeepSenseWriter:
 
         Returns
         -------
-        dict
-            The sample's CSV row, column -> cell text.
+        EncodedSample
         """
         if isinstance(index, (bool, np.bool_)) or not isinstance(index, (int, np.integer)):
             raise ValueError(f"write_sample(index): expected an int, got {index!r}")
@@ -378,8 +328,126 @@ class DeepSenseWriter:
             "time_stamp": time_stamp,
             "seq_index": str(int(seq_index)),
         }
-        record_text = json.dumps(record, indent=1) + "\n"
+        return EncodedSample(index, files, tuple(sidecar_names), record)
 
+
+class DeepSenseWriter(SampleEncoder):
+    """Writes samples of one scenario in the DeepSense 6G layout.
+
+    Parameters
+    ----------
+    root : path-like
+        Scenario folder (created). Reopening an existing folder resumes it; its ``site.json``
+        and BS GPS file must then match.
+    name : str
+        Scenario name; the CSV is ``root/<name>.csv``.
+    site : Site
+        Site calibration, saved as ``root/site.json``; its L2 codebook fixes the number of beams
+        and its camera the image size.
+    bs_latlon_deg : array_like, shape (2,), optional
+        BS GPS fix (latitude, longitude) [deg] to record in ``unit1/GPS_data/gps_location.txt``
+        (e.g. a noisy fix); default the site's.
+    jpeg_quality : int
+        JPEG quality (1..95) of images given as arrays or PIL images.
+    """
+
+    def __init__(
+        self,
+        root: str | os.PathLike[str],
+        name: str,
+        site: Site,
+        bs_latlon_deg: ArrayLike | None = None,
+        jpeg_quality: int = 90,
+    ) -> None:
+        if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.\-]*", name):
+            raise ValueError(
+                f"DeepSenseWriter(name): expected a file-name-safe scenario name "
+                f"(letters, digits, '_', '.', '-'), got {name!r}"
+            )
+        super().__init__(site, jpeg_quality)
+        self.root = Path(os.path.abspath(root))
+        self.name = name
+        self.bs_latlon_deg = _check_latlon(
+            site.bs_latlon_deg if bs_latlon_deg is None else bs_latlon_deg,
+            "DeepSenseWriter(bs_latlon_deg)",
+        )
+        self.root.mkdir(parents=True, exist_ok=True)
+        self._write_static_files()
+
+    # --- paths ----------------------------------------------------------------------------------
+
+    @property
+    def csv_path(self) -> Path:
+        """``root/<name>.csv``."""
+        return self.root / f"{self.name}.csv"
+
+    def record_path(self, index: int) -> Path:
+        """Record file of sample ``index``; it exists iff the sample is finished."""
+        return self.root / RECORDS_DIR / f"sample_{index}.json"
+
+    def sidecar_dir(self, index: int) -> Path:
+        """Ground-truth sidecar folder of sample ``index``."""
+        return self.root / GROUND_TRUTH_DIR / f"sample_{index}"
+
+    # --- static files ---------------------------------------------------------------------------
+
+    def _write_static_files(self) -> None:
+        site_path = self.root / SITE_FILE_NAME
+        if site_path.is_file():
+            existing = load_site(site_path)
+            if existing != self.site:
+                raise ValueError(
+                    f"{site_path}: the folder was written with another site ({existing!r}); "
+                    f"expected {self.site!r}. Use a new folder or the same site."
+                )
+        else:
+            save_site(self.site, site_path)
+        gps_path = self.root / BS_GPS_FILE
+        text = _gps_text(self.bs_latlon_deg)
+        if gps_path.is_file():
+            old = gps_path.read_text(encoding="utf-8")
+            if old != text:
+                raise ValueError(
+                    f"{gps_path}: the folder was written with another BS GPS fix "
+                    f"({old.split()}); expected {text.split()}"
+                )
+        else:
+            with atomic_write(gps_path) as f:
+                f.write(text)
+
+    # --- samples --------------------------------------------------------------------------------
+
+    def write_sample(self, *args: Any, **kwargs: Any) -> dict[str, str]:
+        """Write every file of one sample, then its record.
+
+        Takes the arguments of :meth:`SampleEncoder.encode_sample`: everything is validated and
+        encoded in memory first, then written by :meth:`write_encoded`.
+
+        Returns
+        -------
+        dict
+            The sample's CSV row, column -> cell text.
+        """
+        return self.write_encoded(self.encode_sample(*args, **kwargs))
+
+    def write_encoded(self, sample: EncodedSample) -> dict[str, str]:
+        """Write an encoded sample: each file atomically, its record last.
+
+        Rewriting a sample first removes its record (so a failed rewrite leaves it unfinished) and
+        any sidecar files not in the new sample.
+
+        Returns
+        -------
+        dict
+            The sample's CSV row, column -> cell text.
+        """
+        index, files, sidecar_names, record = (
+            sample.index,
+            sample.files,
+            sample.sidecar_names,
+            sample.record,
+        )
+        record_text = json.dumps(record, indent=1) + "\n"
         self.record_path(index).unlink(missing_ok=True)
         gt = self.sidecar_dir(index)
         if gt.is_dir():

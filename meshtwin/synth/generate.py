@@ -8,20 +8,19 @@ hardware phase errors, and renders the camera frame. Each worker process keeps o
 scene per scenario and only moves the dynamic objects between samples, which gives the same
 result as building the scene afresh (checked in the tests) without re-compiling Dr.Jit kernels.
 
-:func:`generate_scenario` runs it over all samples in parallel worker processes and writes a
-DeepSense-layout folder with :class:`meshtwin.data.DeepSenseWriter`; it is resumable.
+:func:`generate_scenario` runs it over all samples, one task each, on a Dask cluster
+(:mod:`meshtwin.parallel`: a LocalCluster by default, an existing cluster, or this process) and
+writes a DeepSense-layout folder with :class:`meshtwin.data.DeepSenseWriter`; it is resumable, and
+the files are the same bit for bit however many workers ran it.
 """
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import dataclasses
 import io
 import json
-import multiprocessing
-import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -31,8 +30,9 @@ from PIL import Image
 from meshtwin import _rt
 from meshtwin.classes import CLASS_COLOURS, CLASS_IDS, CLASSES
 from meshtwin.data.site import Site
-from meshtwin.data.writer import DeepSenseWriter
+from meshtwin.data.writer import DeepSenseWriter, SampleEncoder
 from meshtwin.gps import enu_to_latlon
+from meshtwin.parallel import Cluster, ClusterConfig
 from meshtwin.synth.measurement import KT_MW_PER_HZ, measure_beam_powers, wideband_channel
 from meshtwin.synth.render import RenderOutput, SurfaceTable, render_sample
 from meshtwin.synth.scenario import Scenario
@@ -375,11 +375,17 @@ def _jpeg(rgb: NDArray, quality: int) -> bytes:
     return buf.getvalue()
 
 
-def write_one(scenario: Scenario, index: int, writer: DeepSenseWriter) -> dict:
-    """Simulate sample ``index`` and write it; returns its timings and blockage flag."""
+def encode_one(scenario: Scenario, index: int, encoder: SampleEncoder) -> tuple:
+    """Simulate sample ``index`` and encode its files in memory.
+
+    Returns
+    -------
+    (EncodedSample, dict)
+        The files, and the sample's timings and blockage flag.
+    """
     result = simulate_sample(scenario, index)
     t0 = time.perf_counter()
-    writer.write_sample(
+    encoded = encoder.encode_sample(
         index=result.index + 1,
         seq_index=result.seq_index,
         time_stamp=_time_stamp(scenario, result.seq_index, result.time_s),
@@ -389,51 +395,84 @@ def write_one(scenario: Scenario, index: int, writer: DeepSenseWriter) -> dict:
         sidecars=sidecars(result, scenario),
     )
     timings = dict(result.timings_s, io=time.perf_counter() - t0)
-    return {"index": index, "los_blocked": result.los_blocked, "timings_s": timings}
+    return encoded, {"index": index, "los_blocked": result.los_blocked, "timings_s": timings}
+
+
+def write_one(scenario: Scenario, index: int, writer: DeepSenseWriter) -> dict:
+    """Simulate sample ``index`` and write it; returns its timings and blockage flag."""
+    encoded, info = encode_one(scenario, index, writer)
+    t0 = time.perf_counter()
+    writer.write_encoded(encoded)
+    info["timings_s"]["io"] += time.perf_counter() - t0
+    return info
 
 
 # --- parallel driver ----------------------------------------------------------------------------
 
-_WORKER: dict = {}
+#: Per worker process: the writer (or encoder) of each output folder, made once.
+_WORKER_WRITERS: dict = {}
 
 
-def _init_worker(scenario: Scenario, root: str) -> None:
-    _WORKER["scenario"] = scenario
-    _WORKER["writer"] = DeepSenseWriter(
-        root, scenario.name, site_for(scenario), jpeg_quality=min(scenario.image.jpeg_quality, 95)
-    )
+def _writer_for(scenario: Scenario, root: str | None) -> SampleEncoder:
+    key = (_context_key(scenario), root)
+    if key not in _WORKER_WRITERS:
+        quality = min(scenario.image.jpeg_quality, 95)
+        site = site_for(scenario)
+        _WORKER_WRITERS[key] = (
+            SampleEncoder(site, quality)
+            if root is None
+            else DeepSenseWriter(root, scenario.name, site, jpeg_quality=quality)
+        )
+    return _WORKER_WRITERS[key]
 
 
-def _work(indices: Sequence[int]) -> list[dict]:
-    return [write_one(_WORKER["scenario"], i, _WORKER["writer"]) for i in indices]
+def sample_task(index: int, scenario: Scenario, root: str | None):
+    """One sample as a cluster task: written into ``root`` by the worker (a shared filesystem),
+    or, with ``root=None`` (``--gather``), returned encoded for the client to write.
+
+    Returns
+    -------
+    dict or (EncodedSample, dict)
+        The sample's timings and blockage flag (and its files when ``root`` is None).
+    """
+    writer = _writer_for(scenario, root)
+    if root is None:
+        return encode_one(scenario, index, writer)
+    return write_one(scenario, index, writer)
 
 
 def generate_scenario(
     scenario: Scenario,
     root: str | Path,
-    workers: int | None = None,
+    cluster: ClusterConfig | Cluster | None = None,
     progress: Callable[[int], None] | None = None,
-    chunk: int = 4,
     stride: int = 1,
+    log: Callable[[str], None] = lambda _: None,
 ) -> dict:
     """Generate (or resume) a scenario folder in the DeepSense layout.
+
+    Each sample not yet finished is one task (:func:`sample_task`); the folder's CSV is rebuilt
+    from the finished samples at the end, also after an error or an interrupt, so a rerun resumes.
 
     Parameters
     ----------
     scenario : Scenario
     root : path-like
         Output folder (the scenario folder itself).
-    workers : int, optional
-        Worker processes; default ``min(2, os.cpu_count())``. 1 runs in this process.
+    cluster : ClusterConfig or Cluster, optional
+        Where the samples are simulated (:mod:`meshtwin.parallel`): a config (its cluster is
+        started and closed here), an open :class:`~meshtwin.parallel.Cluster` (kept open), or
+        None for the default (a LocalCluster of one worker per CPU core). With
+        ``gather=True`` the workers return the files and this process writes them.
     progress : callable, optional
         Called with the number of samples finished since the last call.
-    chunk : int
-        Samples per task (consecutive samples share a pass, so a worker keeps its scene warm).
     stride : int
         Generate only every ``stride``-th sample (indices 0, stride, 2 stride, ... below
         ``num_samples``): a thinned dataset that still covers every pass, e.g. for statistics
         of a scenario without generating all of it. Each sample is the same as in the full
         dataset (a sample is a pure function of the scenario and its index).
+    log : callable
+        Receives the cluster's start-up line (its dashboard address).
 
     Returns
     -------
@@ -441,6 +480,8 @@ def generate_scenario(
         ``{"written": n, "skipped": n, "los_blocked_share": x, "timings_s": {...}, ...}``
         over the samples written in this call; also saved as ``root/summary.json``.
     """
+    from meshtwin.parallel import open_cluster, run_tasks
+
     root = Path(root)
     writer = DeepSenseWriter(
         root, scenario.name, site_for(scenario), jpeg_quality=min(scenario.image.jpeg_quality, 95)
@@ -452,32 +493,21 @@ def generate_scenario(
     skipped = len(wanted) - len(todo)
     if progress and skipped:
         progress(skipped)
-    n_workers = workers or min(2, os.cpu_count() or 1)
     results: list[dict] = []
     t0 = time.perf_counter()
     try:
-        if n_workers <= 1 or len(todo) <= chunk:
-            for i in todo:
-                results.append(write_one(scenario, i, writer))
-                if progress:
-                    progress(1)
-        else:
-            batches = [todo[k : k + chunk] for k in range(0, len(todo), chunk)]
-            ctx = multiprocessing.get_context("spawn")
-            with cf.ProcessPoolExecutor(
-                n_workers, mp_context=ctx, initializer=_init_worker, initargs=(scenario, str(root))
-            ) as pool:
-                futures = [pool.submit(_work, b) for b in batches]
-                try:
-                    for fut in cf.as_completed(futures):
-                        batch = fut.result()
-                        results.extend(batch)
-                        if progress:
-                            progress(len(batch))
-                except BaseException:
-                    for f in futures:
-                        f.cancel()
-                    raise
+        with open_cluster(cluster if todo else ClusterConfig(workers=1), log) as c:
+            gather = c.config.gather and not c.in_process
+            task_root = None if gather else str(root)
+            for _, out in run_tasks(
+                sample_task, todo, c, args=(scenario, task_root), progress=progress, key="sample"
+            ):
+                if gather:
+                    encoded, out = out
+                    tw = time.perf_counter()
+                    writer.write_encoded(encoded)
+                    out["timings_s"]["io"] += time.perf_counter() - tw
+                results.append(out)
     finally:
         writer.finalize()
     wall = time.perf_counter() - t0

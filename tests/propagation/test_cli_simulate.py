@@ -5,6 +5,7 @@ import json
 import numpy as np
 
 from meshtwin.cli import main
+from meshtwin.parallel import ClusterConfig
 
 
 def test_simulate_both_modes(tiny_dataset, tmp_path, capsys):
@@ -88,7 +89,7 @@ def test_adapt_linear_on_enough_samples(tmp_path, capsys):
             "radio": {"max_depth": 1, "samples_per_src": 5000},
         }
     )
-    generate_scenario(s, tmp_path / "d", workers=1)
+    generate_scenario(s, tmp_path / "d", cluster=ClusterConfig(workers=1))
     out = tmp_path / "ad"
     argv = [
         "adapt",

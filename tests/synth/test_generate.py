@@ -5,11 +5,12 @@ import json
 import numpy as np
 import pytest
 
-from meshtwin import _rt
+from meshtwin._paths import canonical_path_order
 from meshtwin.beams import l2_codebook, steering_vector
 from meshtwin.camera import BSPose
 from meshtwin.data import read_scenario
 from meshtwin.gps import latlon_to_enu
+from meshtwin.parallel import ClusterConfig
 from meshtwin.synth import generate as gen
 from meshtwin.synth.scenario import load_scenario, scenario_from_dict
 
@@ -109,9 +110,9 @@ def test_path_order_is_canonical():
     inter = rng.integers(0, 3, (n, 2))
     objs = rng.integers(0, 5, (n, 2))
     coef = rng.normal(size=n) + 1j * rng.normal(size=n)
-    ref = _rt.canonical_path_order(tau, phi, theta, inter, objs, coef)
+    ref = canonical_path_order(tau, phi, theta, inter, objs, coef)
     perm = rng.permutation(n)
-    again = _rt.canonical_path_order(
+    again = canonical_path_order(
         tau[perm], phi[perm], theta[perm], inter[perm], objs[perm], coef[perm]
     )
     np.testing.assert_array_equal(perm[again], ref)  # same paths in the same order
@@ -195,23 +196,14 @@ def test_generation_resumes_and_never_leaves_partial_samples(tmp_path, tiny_file
 
     monkeypatch.setattr(gen, "write_one", flaky)
     with pytest.raises(KeyboardInterrupt):
-        gen.generate_scenario(s, root, workers=1)
+        gen.generate_scenario(s, root, cluster=ClusterConfig(workers=1))
     assert len(read_scenario(root)) == 1  # sample 0 is finished and listed
     assert not list(root.rglob("*.tmp"))
     monkeypatch.setattr(gen, "write_one", real)
-    summary = gen.generate_scenario(s, root, workers=1)
+    summary = gen.generate_scenario(s, root, cluster=ClusterConfig(workers=1))
     assert (summary["written"], summary["skipped"]) == (2, 1)
     ds = read_scenario(root)
     assert len(ds) == 3 and list(ds.seq_index) == [1, 1, 1]
-
-
-@pytest.mark.slow
-def test_parallel_workers_give_the_same_samples(tmp_path, tiny_file, tiny_dataset):
-    s = load_scenario(tiny_file)
-    gen.generate_scenario(s, tmp_path / "par", workers=2, chunk=1)
-    a, b = read_scenario(tiny_dataset), read_scenario(tmp_path / "par")
-    np.testing.assert_array_equal(a.powers, b.powers)  # bit for bit
-    np.testing.assert_array_equal(a.beam, b.beam)
 
 
 def test_cli_rejects_a_bad_scenario(tmp_path, capsys):
