@@ -272,7 +272,8 @@ def run_tasks(
         return
     from distributed import as_completed
 
-    shared = [client.scatter(a, broadcast=True) for a in args]
+    # hash=False: a unique key per call (a key shared with a finished run may be being released)
+    shared = [client.scatter(a, broadcast=True, hash=False) for a in args]
     run_id = uuid.uuid4().hex[:8]  # keys must be unique on a scheduler shared by several runs
     futures = client.map(
         func,
