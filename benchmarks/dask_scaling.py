@@ -1,7 +1,9 @@
 """Benchmark: ``meshtwin synth`` throughput on 1 and on K Dask workers, and a cost model.
 
-Generates the same samples of one scenario twice into temporary folders: in this process
-(``--workers 1``) and on a LocalCluster of ``--workers K`` processes. Prints, for each, the
+Generates the same samples of one scenario three times into temporary folders: in this process on
+one core (Dr.Jit limited to one thread), in this process as ``--workers 1`` runs (Dr.Jit on every
+core), and on a LocalCluster of ``--workers K`` processes (one Dr.Jit thread each). Prints, for
+each, the
 end-to-end time (cluster start-up included), the steady-state rate (from the first finished sample
 on), the peak resident memory of each worker process, the once-per-worker work (scenario context:
 world build, ray-tracing scene, JIT of the first trace), the speed-up, and whether the two folders
@@ -128,13 +130,23 @@ def main() -> None:
         f"once per worker: scenario context (world, RT scene) {ctx_s:.2f} s; first sample "
         f"{first_s:.2f} s vs a later one {later_s:.2f} s (JIT {max(first_s - later_s, 0):.2f} s)"
     )
+    from meshtwin._sionna import set_jit_threads
+
     runs = {}
+    cores = os.cpu_count() or 1
     with tempfile.TemporaryDirectory() as tmp:
-        for k in (1, a.workers):
-            r = runs[k] = _run(s, Path(tmp) / f"w{k}", k)
+        # one worker on one core (Dr.Jit limited to one thread): the unit the cost model scales
+        set_jit_threads(1)
+        runs["core"] = _run(s, Path(tmp) / "core", 1)
+        set_jit_threads(cores)
+        for k in ("core", 1, a.workers):
+            if k != "core":
+                runs[k] = _run(s, Path(tmp) / f"w{k}", k)
+            r = runs[k]
             t = r["per_sample_s"]
+            name = "workers=1, one core" if k == "core" else f"workers={k}"
             print(
-                f"workers={k}: {r['wall_s']:.1f} s end to end ({r['end_to_end_per_min']:.1f} "
+                f"{name}: {r['wall_s']:.1f} s end to end ({r['end_to_end_per_min']:.1f} "
                 f"samples/min, first sample after {r['first_s']:.1f} s), steady "
                 f"{r['steady_per_min']:.1f} samples/min; per sample ray tracing "
                 f"{t['ray_tracing']:.2f} s, render {t['render']:.2f} s, I/O {t['io']:.2f} s; "
@@ -142,14 +154,15 @@ def main() -> None:
                 + ", ".join(f"{g:.2f}" for g in r["worker_rss_gib"])
                 + " GiB"
             )
-    one, many = runs[1], runs[a.workers]
-    print(
-        f"speed-up {a.workers} vs 1 worker: end to end "
-        f"{many['end_to_end_per_min'] / one['end_to_end_per_min']:.2f}x, steady "
-        f"{many['steady_per_min'] / one['steady_per_min']:.2f}x; files identical: "
-        f"{one['digest'] == many['digest']}"
-    )
-    per_sample = 60.0 / one["steady_per_min"]
+    one, many, core = runs[1], runs[a.workers], runs["core"]
+    for base, label in ((one, "1 worker (Dr.Jit on every core)"), (core, "1 worker on one core")):
+        print(
+            f"speed-up of {a.workers} workers vs {label}: end to end "
+            f"{many['end_to_end_per_min'] / base['end_to_end_per_min']:.2f}x, steady "
+            f"{many['steady_per_min'] / base['steady_per_min']:.2f}x"
+        )
+    print(f"files identical in all runs: {one['digest'] == many['digest'] == core['digest']}")
+    per_sample = 60.0 / core["steady_per_min"]
     startup = many["first_s"] - per_sample
     print(
         f"cost model inputs: per-sample time on one core t = {per_sample:.2f} s, start-up of a "

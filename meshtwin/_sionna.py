@@ -34,3 +34,17 @@ def import_sionna_rt() -> ModuleType:
             "meshtwin needs sionna-rt 2.2; install the project with `make test` or "
             "`pip install -e .` (error: " + str(err) + ")"
         ) from err
+
+
+def set_jit_threads(count: int) -> None:
+    """Let Dr.Jit's LLVM backend use ``count`` threads in this process (its default: all cores).
+
+    A LocalCluster runs one worker process per core, so each worker's ray tracing uses one
+    thread instead of every worker using every core. Results do not depend on it (checked in the
+    tests).
+    """
+    import_sionna_rt()
+    import drjit as dr
+
+    if dr.thread_count() != int(count):
+        dr.set_thread_count(int(count))

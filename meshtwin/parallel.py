@@ -36,6 +36,7 @@ __all__ = [
     "default_workers",
     "open_cluster",
     "run_tasks",
+    "single_threaded",
 ]
 
 #: How long connecting to a ``--scheduler`` may take before the run fails [s].
@@ -146,10 +147,15 @@ class Cluster:
     config : ClusterConfig
     client : distributed.Client or None
         None when the tasks run in this process.
+    jit_threads : int or None
+        Dr.Jit threads of each worker: the machine's cores shared among a LocalCluster's
+        workers (one each with one worker per core), so they do not oversubscribe the cores;
+        None (an existing cluster, or this process) leaves Dr.Jit's default, all cores.
     """
 
     config: ClusterConfig
     client: Any = None
+    jit_threads: int | None = None
 
     @property
     def in_process(self) -> bool:
@@ -217,7 +223,7 @@ def open_cluster(
                     f"dask: LocalCluster of {config.num_workers} worker processes; dashboard "
                     f"{client.dashboard_link}"
                 )
-                yield Cluster(config, client)
+                yield Cluster(config, client, max(1, default_workers() // config.num_workers))
             finally:
                 client.close()
         finally:
@@ -226,6 +232,24 @@ def open_cluster(
 
 def _worker_count(client) -> int:
     return len(client.scheduler_info().get("workers", {}))
+
+
+def single_threaded(func: Callable[..., Any], *args: Any, jit_threads: int | None = None) -> Any:
+    """``func(*args)`` with the BLAS and OpenMP thread pools limited to one thread.
+
+    Every task runs this way, in this process and on the workers alike (Dask's nanny starts its
+    workers with one BLAS thread): a multi-threaded BLAS splits a matrix product differently and
+    gives other last bits, so a sample would depend on where it ran. ``jit_threads`` also sets
+    the threads of Dr.Jit (the ray tracer) in this process (None: leave them).
+    """
+    from threadpoolctl import threadpool_limits
+
+    if jit_threads is not None:
+        from meshtwin._sionna import set_jit_threads
+
+        set_jit_threads(jit_threads)
+    with threadpool_limits(limits=1):
+        return func(*args)
 
 
 def run_tasks(
@@ -265,7 +289,7 @@ def run_tasks(
     client = None if cluster is None else cluster.client
     if client is None:
         for pos, item in enumerate(items):
-            result = func(item, *args)
+            result = single_threaded(func, item, *args)
             if progress:
                 progress(1)
             yield pos, result
@@ -276,11 +300,13 @@ def run_tasks(
     shared = [client.scatter(a, broadcast=True, hash=False) for a in args]
     run_id = uuid.uuid4().hex[:8]  # keys must be unique on a scheduler shared by several runs
     futures = client.map(
-        func,
+        single_threaded,
+        [func] * len(items),
         items,
         *[[s] * len(items) for s in shared],
         pure=False,
         key=[f"{key}-{run_id}-{i}" for i in range(len(items))],
+        jit_threads=cluster.jit_threads,
     )
     position = {f.key: i for i, f in enumerate(futures)}
     with client.as_current():

@@ -81,6 +81,17 @@ def test_a_cluster_writes_the_same_files_as_one_process(cluster, tiny_file, tiny
     assert _files(tmp_path / "gather") == reference
 
 
+def test_wideband_samples_do_not_depend_on_the_blas_threads(cluster, tmp_path):
+    """32 subcarriers make matrix products large enough for a multi-threaded BLAS to split them
+    (other last bits than the workers' single-threaded one, before every task ran single-threaded).
+    """
+    wide = {**TINY, "radio": {**TINY["radio"], "subcarriers": 32}}
+    s = load_scenario(write_json(tmp_path / "wide.json", wide))
+    gen.generate_scenario(s, tmp_path / "here", cluster=ClusterConfig(workers=1))
+    gen.generate_scenario(s, tmp_path / "there", cluster=cluster)
+    assert _files(tmp_path / "there") == _files(tmp_path / "here")
+
+
 def test_the_twin_tasks_give_the_in_process_results(cluster, tiny_ds):
     from meshtwin.benchmark.twins import TwinTaskSettings, twin_task
     from meshtwin.propagation.sionna_mesh import MeshSimConfig
