@@ -367,3 +367,21 @@ def test_save_load_round_trip_keeps_completed_objects_and_the_ue_body(make_twin,
     assert cmp.UE_BODY_NAME in scene.objects
     assert {o.name for o in back.radio_objects()} == {o.name for o in twin.radio_objects()}
     assert dataclasses.asdict(MeshingConfig(**d["info"]["mesh_config"])) == d["info"]["mesh_config"]
+
+
+def test_the_ue_direction_is_the_middle_of_its_image_extent():
+    """Depth noise moves points along their pixel rays: the direction must not move with them,
+    and a car seen obliquely (more points on its near end) must not pull it to that end."""
+    from meshtwin.reconstruct.build import ue_on_camera_ray
+
+    eye = np.zeros(3)
+    rng = np.random.default_rng(0)
+    # a car whose ends are at azimuths -4 and +4 deg, 20 m away; most points near the +4 end
+    az = np.radians(np.concatenate([np.linspace(-4, 4, 200), np.linspace(2, 4, 400)]))
+    for scale in (1.0, 1.3):  # the same pixels at other depths
+        r = 20.0 * scale * (1 + 0.05 * rng.standard_normal(az.size))
+        pts = np.stack([r * np.cos(az), r * np.sin(az), np.ones_like(az)], axis=1)
+        ue = ue_on_camera_ray(pts, np.array([20.0, 3.0, 1.6]), eye)
+        assert abs(np.degrees(np.arctan2(ue[1], ue[0]))) < 0.2
+        assert np.hypot(ue[0], ue[1]) == pytest.approx(np.hypot(20.0, 3.0))
+        assert ue[2] == 1.6
