@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from meshtwin._io import atomic_write
+from meshtwin._io import atomic_write, staged_folder
 from meshtwin.simulate_run import make_simulator, plot_profile
 
 if TYPE_CHECKING:
@@ -67,6 +67,8 @@ class AdaptationRun:
 
 def _calibration_rows(ds: Dataset, n: int, seed: int) -> NDArray:
     """n rows with a measurement, spread over the dataset (seeded)."""
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"--calibration: expected an integer >= 1, got {n!r}")
     measured = np.nonzero(np.any(np.isfinite(ds.powers), axis=1))[0]
     if n > measured.size:
         raise ValueError(
@@ -253,38 +255,38 @@ def fit_adaptation(
     twins, sims, skipped = _simulate_rows(ds, rows, mode, max_depth, perception, noise, seed)
     used = np.array([r for r, _ in twins], dtype=int)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    summary = {
-        "dataset": str(dataset),
-        "calibration_indices": ds.index[used].tolist(),
-        "skipped": skipped,
-        "mode": mode,
-        "method": method,
-    }
-    before = after = None
-    if method == "linear":
-        fit, before, after = _fit_linear_map(
-            ds,
-            used,
-            sims,
-            out,
-            mode=mode,
-            solver=solver,
-            epochs=epochs,
-            max_depth=max_depth,
-            seed=seed,
-        )
-        summary |= {
-            "fit": fit.summary,
-            "calibration_scores_before": before,
-            "calibration_scores_after": after,
+    with staged_folder(out) as stage:  # nothing left behind if the fit fails
+        summary = {
+            "dataset": str(dataset),
+            "calibration_indices": ds.index[used].tolist(),
+            "skipped": skipped,
+            "mode": mode,
+            "method": method,
         }
-    else:
-        fit = _fit_materials(ds, twins, out, iterations, samples_per_src, seed)
-        summary |= {"fit": fit.to_dict()}
-    summary["seconds"] = time.perf_counter() - t0
-    with atomic_write(out / "summary.json") as f:
-        json.dump(summary, f, indent=1, default=float)
+        before = after = None
+        if method == "linear":
+            fit, before, after = _fit_linear_map(
+                ds,
+                used,
+                sims,
+                stage,
+                mode=mode,
+                solver=solver,
+                epochs=epochs,
+                max_depth=max_depth,
+                seed=seed,
+            )
+            summary |= {
+                "fit": fit.summary,
+                "calibration_scores_before": before,
+                "calibration_scores_after": after,
+            }
+        else:
+            fit = _fit_materials(ds, twins, stage, iterations, samples_per_src, seed)
+            summary |= {"fit": fit.to_dict()}
+        summary["seconds"] = time.perf_counter() - t0
+        with atomic_write(stage / "summary.json") as f:
+            json.dump(summary, f, indent=1, default=float)
     return AdaptationRun(
         method, solver, fit, len(twins), tuple(skipped), before, after, summary, out
     )

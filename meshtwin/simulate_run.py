@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike
 
-from meshtwin._io import atomic_write
+from meshtwin._io import atomic_write, read_json, read_npz
 
 if TYPE_CHECKING:
     from meshtwin.beams.codebook import Codebook
@@ -266,19 +266,19 @@ def read_simulation(sim_dir: str | os.PathLike[str]) -> SimulationResult:
 
     root = Path(sim_dir)
     path = root / "result.json"
-    if not path.is_file():
+    if not path.exists():
         raise FileNotFoundError(f"{root}: not a simulation folder (no result.json)")
+    d = read_json(path, "simulation result")
     try:
-        result = SimulationResult.from_dict(json.loads(path.read_text(encoding="utf-8")))
-    except (KeyError, TypeError, json.JSONDecodeError) as err:
+        result = SimulationResult.from_dict(d)
+    except (KeyError, TypeError, AttributeError, IndexError) as err:
         raise ValueError(f"{path}: not a meshtwin simulation result ({err})") from None
     npz = root / "result.npz"
     if result.path_vertices_m is None and npz.is_file():
-        with np.load(npz) as z:
-            if "path_num_vertices" in z.files:
-                counts = z["path_num_vertices"]
-                if counts.size == result.num_paths:
-                    parts = np.split(z["path_vertices_m"], np.cumsum(counts)[:-1])
-                    parts = parts if result.num_paths else []
-                    result = dataclasses.replace(result, path_vertices_m=tuple(parts))
+        z = read_npz(npz, "simulation arrays file")
+        counts = z.get("path_num_vertices")
+        if counts is not None and counts.size == result.num_paths and "path_vertices_m" in z:
+            parts = np.split(z["path_vertices_m"], np.cumsum(counts)[:-1])
+            parts = parts if result.num_paths else []
+            result = dataclasses.replace(result, path_vertices_m=tuple(parts))
     return result

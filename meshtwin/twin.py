@@ -29,7 +29,6 @@ import dataclasses
 import json
 import os
 import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -37,7 +36,7 @@ import numpy as np
 import trimesh
 from numpy.typing import NDArray
 
-from meshtwin._io import atomic_write, swap_in
+from meshtwin._io import atomic_write, make_temp_dir, read_json, read_npz, require_file, swap_in
 from meshtwin.camera import BSPose, Camera, CameraIntrinsics, CameraPose
 from meshtwin.classes import CLASS_COLOURS
 from meshtwin.geometry import SceneObject
@@ -282,7 +281,7 @@ class DigitalTwin:
         replaced, any other file in an existing ``folder`` is kept)."""
         final = Path(folder)
         final.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", dir=final.parent))
+        tmp = make_temp_dir(f".{final.name}.", final.parent)
         try:
             self._write(tmp)
             swap_in(tmp, final)
@@ -348,25 +347,37 @@ class DigitalTwin:
 
     @classmethod
     def load(cls, folder: str | os.PathLike[str]) -> DigitalTwin:
-        """Read a twin written by :meth:`save`."""
+        """Read a twin written by :meth:`save`.
+
+        Raises
+        ------
+        FileNotFoundError
+            ``folder`` holds no ``twin.json``, or a file it names is missing.
+        ValueError
+            A file is unreadable (not UTF-8, not JSON, a damaged ``points.npz`` or PLY) or
+            ``twin.json`` does not follow the twin format; the message names the file.
+        """
         root = Path(folder)
         path = root / "twin.json"
-        if not path.is_file():
+        if root.exists() and not root.is_dir():
+            raise ValueError(f"{root}: is a file, expected a twin folder (with twin.json)")
+        if not path.exists():
             raise FileNotFoundError(f"{root}: not a saved twin (no twin.json)")
-        d = json.loads(path.read_text(encoding="utf-8"))
-        if d.get("format") != TWIN_FORMAT:
-            raise ValueError(f"{path}: expected format {TWIN_FORMAT!r}, got {d.get('format')!r}")
+        d = _twin_dict(path)
+        try:
+            return cls._from_dict(d, root, read_npz(root / "points.npz", "twin points file"))
+        except (KeyError, TypeError, IndexError, AttributeError) as err:
+            raise ValueError(
+                f"{path}: not a valid {TWIN_FORMAT} file ({type(err).__name__}: {err})"
+            ) from None
+
+    @classmethod
+    def _from_dict(cls, d: dict, root: Path, points: dict) -> DigitalTwin:
+        """The twin of a ``twin.json`` dict whose files lie in ``root``."""
 
         def mesh(entry):
-            tm = trimesh.load(root / entry["file"], process=False, force="mesh")
-            return ReconstructedMesh(
-                np.asarray(tm.vertices, dtype=np.float64),
-                np.asarray(tm.faces, dtype=np.int64),
-                entry["method"],
-            )
+            return _load_mesh(root / entry["file"], entry["method"])
 
-        with np.load(root / "points.npz") as z:
-            points = {k: np.array(z[k]) for k in z.files}
         objects = []
         for o in d["objects"]:
             r = o["reflector"]
@@ -377,7 +388,7 @@ class DigitalTwin:
                     class_name=o["class"],
                     score=o["score"],
                     material=o["material"],
-                    points_m=points[f"obj_{o['object_id']}"],
+                    points_m=_object_points(points, o["object_id"], root),
                     reflector=None
                     if r is None
                     else PointReflector(
@@ -407,6 +418,50 @@ class DigitalTwin:
             ue_object_id=d["ue"]["object_id"],
             info=d["info"],
         )
+
+
+#: Keys every ``twin.json`` has.
+_TWIN_KEYS = ("format", "camera", "bs", "reference_latlon_deg", "ue", "ground", "objects", "info")
+
+
+def _twin_dict(path: Path) -> dict:
+    """The content of a ``twin.json``, checked to be a twin's object with every key."""
+    d = read_json(path, "twin file")
+    if not isinstance(d, dict):
+        raise ValueError(f"{path}: expected a JSON object (a saved twin), got {type(d).__name__}")
+    if d.get("format") != TWIN_FORMAT:
+        raise ValueError(f"{path}: expected format {TWIN_FORMAT!r}, got {d.get('format')!r}")
+    missing = [k for k in _TWIN_KEYS if k not in d]
+    if missing:
+        raise ValueError(f"{path}: missing key(s) {missing} of a saved twin")
+    if not isinstance(d["objects"], list):
+        got = type(d["objects"]).__name__
+        raise ValueError(f"{path}: key 'objects': expected a list, got {got}")
+    return d
+
+
+def _load_mesh(path: Path, method: str) -> ReconstructedMesh:
+    """A twin's PLY mesh; a damaged or non-PLY file raises a ValueError naming it."""
+    require_file(path, "twin mesh file")
+    try:
+        tm = trimesh.load(path, process=False, force="mesh")
+        vertices = np.asarray(tm.vertices, dtype=np.float64)
+        faces = np.asarray(tm.faces, dtype=np.int64)
+    except (ValueError, TypeError, KeyError, IndexError, AttributeError, EOFError) as err:
+        raise ValueError(f"{path}: not a readable PLY mesh ({err})") from None
+    if vertices.ndim != 2 or vertices.shape[1:] != (3,) or not np.all(np.isfinite(vertices)):
+        raise ValueError(f"{path}: expected finite vertices of shape (n, 3)")
+    if faces.size and (faces.min() < 0 or faces.max() >= len(vertices)):
+        raise ValueError(f"{path}: a face refers to a vertex that does not exist")
+    return ReconstructedMesh(vertices, faces, method)
+
+
+def _object_points(points: dict, object_id: int, root: Path) -> np.ndarray:
+    """The back-projected points of object ``object_id`` from the twin's ``points.npz``."""
+    key = f"obj_{object_id}"
+    if key not in points:
+        raise ValueError(f"{root / 'points.npz'}: no points of object {object_id} ({key!r})")
+    return points[key]
 
 
 def _sionna_material_id(name: str) -> str:

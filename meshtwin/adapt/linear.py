@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from meshtwin._io import atomic_write
+from meshtwin._io import atomic_write, read_json, read_npz
 from meshtwin.beams.profile import unit_peak
 from meshtwin.constants import NUM_ANGLE_BINS
 
@@ -120,15 +120,14 @@ class LinearAdaptation:
         p = Path(path)
         if not p.with_suffix(".npz").is_file() or not p.with_suffix(".json").is_file():
             raise FileNotFoundError(f"{p}: expected {p.with_suffix('.npz')} and .json")
-        meta = json.loads(p.with_suffix(".json").read_text(encoding="utf-8"))
-        with np.load(p.with_suffix(".npz")) as z:
+        meta = read_json(p.with_suffix(".json"), "adaptation file")
+        z = read_npz(p.with_suffix(".npz"), "adaptation arrays file")
+        try:
             return cls(
-                np.array(z["matrix"]),
-                meta["method"],
-                meta["config"],
-                np.array(z["loss_curve"]),
-                meta["summary"],
+                z["matrix"], meta["method"], meta["config"], z["loss_curve"], meta["summary"]
             )
+        except (KeyError, TypeError) as err:
+            raise ValueError(f"{p}: not a saved linear adaptation (missing {err})") from None
 
 
 def _check(twin_profiles: ArrayLike, measured_profiles: ArrayLike):

@@ -80,6 +80,17 @@ def non_negative_int(text: str) -> int:
     return value
 
 
+def positive_int(text: str) -> int:
+    """An integer >= 1 (a count); an argparse ``type``."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
+
+
 def out_option(help: str, *, default: str | None = None) -> argparse.ArgumentParser:
     """``--out DIR``: required unless a default is given."""
     parser, _ = _parent()
@@ -112,7 +123,7 @@ def seed_option(
 def samples_option(help: str) -> argparse.ArgumentParser:
     """``--samples N``, an integer without default (None: the command's own)."""
     parser, _ = _parent()
-    parser.add_argument("--samples", type=int, metavar="N", help=help)
+    parser.add_argument("--samples", type=positive_int, metavar="N", help=help)
     return parser
 
 

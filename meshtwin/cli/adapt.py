@@ -10,6 +10,7 @@ from meshtwin.cli._common import (
     HelpFormatter,
     out_option,
     perception_options,
+    positive_int,
     seed_option,
     simulator_options,
 )
@@ -70,7 +71,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("dataset", metavar="DATASET_DIR", help="DeepSense-layout scenario folder")
     p.add_argument(
         "--calibration",
-        type=int,
+        type=positive_int,
         default=100,
         metavar="N",
         help="number of calibration samples, drawn with --seed (default 100)",
@@ -87,21 +88,21 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     )
     fit.add_argument(
         "--epochs",
-        type=int,
+        type=positive_int,
         default=3000,
         metavar="N",
         help="SGD epochs of --solver sgd (default 3000)",
     )
     fit.add_argument(
         "--iterations",
-        type=int,
+        type=positive_int,
         default=30,
         metavar="N",
         help="Adam steps of the material calibration (default 30)",
     )
     fit.add_argument(
         "--samples-per-src",
-        type=int,
+        type=positive_int,
         default=20000,
         metavar="N",
         help="rays per UE in the material calibration (default 20000)",

@@ -36,6 +36,7 @@ Labels and missing powers (the policy of :mod:`meshtwin.metrics`):
 from __future__ import annotations
 
 import csv
+import io
 import os
 import re
 from collections.abc import Sequence
@@ -44,6 +45,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from meshtwin._io import read_text
 from meshtwin.constants import NUM_L2_BEAMS
 from meshtwin.data.samples import Dataset
 from meshtwin.data.site import Site, load_site
@@ -111,9 +113,11 @@ def _resolve(base: Path, text: str | None, column: str, where: str, source: Path
 
 def _read_numbers(path: Path, what: str, where: str) -> list[float]:
     """Whitespace-, comma- or line-separated numbers of a small text file (``nan`` allowed)."""
+    if path.is_dir():
+        raise ValueError(f"{where}: {what} file {str(path)!r} is a directory, expected a file")
     if not path.is_file():
         raise FileNotFoundError(f"{where}: {what} file {str(path)!r} does not exist")
-    text = path.read_text(encoding="utf-8", errors="replace")
+    text = read_text(path, f"{what} file")
     tokens = text.replace(",", " ").replace("[", " ").replace("]", " ").split()
     try:
         return [float(tok) for tok in tokens]
@@ -169,14 +173,19 @@ def _read_latlon(path: Path, what: str, where: str, allow_nan: bool) -> NDArray:
 
 
 def _read_csv(path: Path) -> tuple[list[str], list[dict[str, str]]]:
-    """Header (stripped names) and rows of a CSV file."""
-    with path.open(newline="", encoding="utf-8-sig") as f:
-        reader = csv.reader(f)
-        try:
-            header = [h.strip() for h in next(reader)]
-        except StopIteration:
-            raise ValueError(f"{path}: empty CSV file (no header)") from None
-        rows = []
+    """Header (stripped names) and rows of a CSV file (UTF-8, no column named twice)."""
+    reader = csv.reader(io.StringIO(read_text(path, "CSV file"), newline=""))
+    try:
+        header = [h.strip() for h in next(reader)]
+    except StopIteration:
+        raise ValueError(f"{path}: empty CSV file (no header)") from None
+    except csv.Error as err:
+        raise ValueError(f"{path}: line 1: not a valid CSV line: {err}") from None
+    twice = next((h for k, h in enumerate(header) if h in header[:k]), None)
+    if twice is not None:
+        raise ValueError(f"{path}: column {twice!r} appears twice in the header")
+    rows = []
+    try:
         for line, cells in enumerate(reader, start=2):
             if not any(c.strip() for c in cells):
                 continue
@@ -186,6 +195,8 @@ def _read_csv(path: Path) -> tuple[list[str], list[dict[str, str]]]:
                     f"got {len(cells)}"
                 )
             rows.append(dict(zip(header, cells, strict=True)))
+    except csv.Error as err:
+        raise ValueError(f"{path}: line {reader.line_num}: not a valid CSV line: {err}") from None
     return header, rows
 
 
@@ -260,6 +271,8 @@ def _check_label_range(label: int | None, num_beams: int, source: Path, where: s
 
 
 def _require_file(path: Path, column: str, where: str) -> None:
+    if path.is_dir():
+        raise ValueError(f"{where}: {column} file {str(path)!r} is a directory, expected a file")
     if not path.is_file():
         raise FileNotFoundError(f"{where}: {column} file {str(path)!r} does not exist")
 
@@ -299,6 +312,8 @@ def read_scenario(
         No CSV or several, a missing column, a malformed cell or file (named).
     """
     root = Path(os.path.abspath(folder))
+    if root.exists() and not root.is_dir():
+        raise ValueError(f"scenario folder {str(root)!r} is a file, expected a folder")
     if not root.is_dir():
         raise FileNotFoundError(f"scenario folder {str(root)!r} does not exist")
     csvs = sorted(root.glob("*.csv"))
@@ -308,7 +323,7 @@ def read_scenario(
             f"{len(csvs)}: {[p.name for p in csvs]}"
         )
     csv_path = csvs[0]
-    if site is None and (root / SITE_FILE_NAME).is_file():
+    if site is None and (root / SITE_FILE_NAME).exists():
         site = root / SITE_FILE_NAME
     site_obj = _as_site(site)
     num_beams = site_obj.l2.num_beams if site_obj is not None else NUM_L2_BEAMS
@@ -503,7 +518,8 @@ def read_dataset(
 ) -> Dataset:
     """Read a scenario folder or a challenge CSV, by the kind of path.
 
-    A folder goes to :func:`read_scenario`, a ``.csv`` file to :func:`read_challenge_csv`.
+    A folder goes to :func:`read_scenario`, a ``.csv`` file to :func:`read_challenge_csv`. What
+    the commands read: a dataset without samples (a CSV with only its header) is refused.
 
     Parameters
     ----------
@@ -513,10 +529,12 @@ def read_dataset(
         Passed on.
     """
     p = Path(path)
-    if p.is_dir():
-        return read_scenario(p, site=site)
-    if p.suffix.lower() == ".csv":
-        return read_challenge_csv(p, site=site)
+    if p.is_dir() or p.suffix.lower() == ".csv":
+        ds = read_scenario(p, site=site) if p.is_dir() else read_challenge_csv(p, site=site)
+        if len(ds) == 0:
+            where = next(p.glob("*.csv"), p) if p.is_dir() else p
+            raise ValueError(f"{where}: no samples (the CSV has only its header)")
+        return ds
     if not p.exists():
         raise FileNotFoundError(f"dataset path {str(p)!r} does not exist")
     raise ValueError(

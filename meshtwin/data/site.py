@@ -67,7 +67,7 @@ from typing import Any
 
 import numpy as np
 
-from meshtwin._io import atomic_write
+from meshtwin._io import atomic_write, read_json
 from meshtwin.beams.codebook import Codebook, l1_codebook, l2_codebook, load_patterns
 from meshtwin.beams.hardware import deepsense_l2_codebook, fit_weights
 from meshtwin.camera import BSPose, Camera, CameraIntrinsics
@@ -420,12 +420,7 @@ def load_site(path: str | os.PathLike[str]) -> Site:
         When it is not valid JSON or does not follow the schema; the message names the file and key.
     """
     p = Path(path)
-    if not p.is_file():
-        raise FileNotFoundError(f"site file {str(p)!r} does not exist")
-    try:
-        d = json.loads(p.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{p}: not valid JSON: {err}") from None
+    d = read_json(p, "site file")
     return site_from_dict(d, source=str(p), base_dir=p.parent)
 
 

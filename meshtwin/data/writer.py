@@ -40,7 +40,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from PIL import Image
 
-from meshtwin._io import atomic_write
+from meshtwin._io import atomic_write, read_json, read_text
 from meshtwin.data.deepsense import GROUND_TRUTH_DIR, SITE_FILE_NAME
 from meshtwin.data.site import Site, load_site, save_site
 from meshtwin.metrics import MISSING_BEAM, best_beam
@@ -405,7 +405,7 @@ class DeepSenseWriter(SampleEncoder):
         gps_path = self.root / BS_GPS_FILE
         text = _gps_text(self.bs_latlon_deg)
         if gps_path.is_file():
-            old = gps_path.read_text(encoding="utf-8")
+            old = read_text(gps_path, "BS GPS file")
             if old != text:
                 raise ValueError(
                     f"{gps_path}: the folder was written with another BS GPS fix "
@@ -479,10 +479,7 @@ class DeepSenseWriter(SampleEncoder):
 
     def _read_record(self, index: int) -> dict[str, str]:
         path = self.record_path(index)
-        try:
-            record = json.loads(path.read_text(encoding="utf-8"))
-        except json.JSONDecodeError as err:
-            raise ValueError(f"{path}: record is not valid JSON: {err}") from None
+        record = read_json(path, "sample record")
         if not isinstance(record, dict) or set(record) != set(CSV_COLUMNS):
             got = sorted(record) if isinstance(record, dict) else type(record).__name__
             raise ValueError(f"{path}: expected a record with keys {list(CSV_COLUMNS)}, got {got}")

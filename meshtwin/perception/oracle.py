@@ -7,11 +7,11 @@ instance 0 but keep their depth, so the reconstruction can still see the ground.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
+from meshtwin._io import read_json, read_npz
 from meshtwin.classes import CLASSES
 from meshtwin.perception.base import Instance, PerceptionError, PerceptionResult, boxes_from_masks
 
@@ -35,16 +35,18 @@ def load_ground_truth(sidecar_dir: str | Path) -> tuple[dict, dict]:
     if missing:
         raise PerceptionError(f"{d}: missing ground-truth files {missing}")
     try:
-        with np.load(files["images.npz"]) as z:
-            images = {k: np.array(z[k]) for k in ("range_m", "instance_id", "class_id")}
-    except (KeyError, ValueError, OSError) as err:
-        raise PerceptionError(
-            f"{files['images.npz']}: unreadable ground-truth images: {err}"
-        ) from None
+        arrays = read_npz(files["images.npz"], "ground-truth images file")
+        images = {k: arrays[k] for k in ("range_m", "instance_id", "class_id")}
+    except KeyError as err:
+        raise PerceptionError(f"{files['images.npz']}: no array {err} (ground truth)") from None
+    except ValueError as err:
+        raise PerceptionError(str(err)) from None
     try:
-        meta = json.loads(files["sample.json"].read_text(encoding="utf-8"))
-    except json.JSONDecodeError as err:
-        raise PerceptionError(f"{files['sample.json']}: not valid JSON: {err}") from None
+        meta = read_json(files["sample.json"], "ground-truth file")
+    except ValueError as err:
+        raise PerceptionError(str(err)) from None
+    if not isinstance(meta, dict) or not isinstance(meta.get("objects", []), list):
+        raise PerceptionError(f"{files['sample.json']}: expected an object with a list 'objects'")
     return images, meta
 
 

@@ -22,14 +22,13 @@ import dataclasses
 import json
 import os
 import shutil
-import tempfile
 import time
 import warnings
 from pathlib import Path
 
 import numpy as np
 
-from meshtwin._io import atomic_write, swap_in
+from meshtwin._io import atomic_write, make_temp_dir, read_json, read_npz, swap_in
 from meshtwin.data.site import Site, site_from_dict
 from meshtwin.gps import enu_to_latlon
 from meshtwin.perception.base import PerceptionResult
@@ -104,7 +103,7 @@ class SiteTwin:
         """Write the site twin into ``folder`` (never half-written; only its own files replaced)."""
         final = Path(folder)
         final.parent.mkdir(parents=True, exist_ok=True)
-        stage = Path(tempfile.mkdtemp(prefix=f".{final.name}.", dir=final.parent))
+        stage = make_temp_dir(f".{final.name}.", final.parent)
         try:
             self.twin.save(stage)
             meta = {
@@ -134,23 +133,25 @@ class SiteTwin:
         """Read a site twin written by :meth:`save`."""
         root = Path(folder)
         path = root / "site_twin.json"
-        if not path.is_file():
+        if not path.exists():
             raise FileNotFoundError(f"{root}: not a saved site twin (no site_twin.json)")
-        d = json.loads(path.read_text(encoding="utf-8"))
-        if d.get("format") != SITE_TWIN_FORMAT:
-            raise ValueError(
-                f"{path}: expected format {SITE_TWIN_FORMAT!r}, got {d.get('format')!r}"
-            )
-        st = d["static"]
-        with np.load(root / "static.npz") as z:
+        d = read_json(path, "site twin file")
+        if not isinstance(d, dict) or d.get("format") != SITE_TWIN_FORMAT:
+            got = d.get("format") if isinstance(d, dict) else type(d).__name__
+            raise ValueError(f"{path}: expected format {SITE_TWIN_FORMAT!r}, got {got!r}")
+        arrays = read_npz(root / "static.npz", "site twin arrays file")
+        try:
+            st = d["static"]
             static = StaticFrame.from_arrays(
-                {k: np.array(z[k]) for k in z.files},
-                st["num_frames"],
-                st["quantile"],
-                st["instances"],
+                arrays, st["num_frames"], st["quantile"], st["instances"]
             )
-        site = site_from_dict(d["site"], source=f"{path}: site")
-        return cls(DigitalTwin.load(root), static, site, d["provenance"])
+            site, provenance = d["site"], d["provenance"]
+        except (KeyError, TypeError) as err:
+            raise ValueError(
+                f"{path}: not a valid site twin ({type(err).__name__}: {err})"
+            ) from None
+        site = site_from_dict(site, source=f"{path}: site")
+        return cls(DigitalTwin.load(root), static, site, provenance)
 
 
 def _json_default(obj):

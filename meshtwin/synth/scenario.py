@@ -12,13 +12,13 @@ the camera's view; lanes are given by their distance along the boresight.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import types
 import typing
 from pathlib import Path
 from typing import Any, Literal
 
+from meshtwin._io import read_json
 from meshtwin.classes import CLASSES, VEHICLE_CLASSES
 from meshtwin.constants import (
     CAMERA_HFOV_DEG,
@@ -475,10 +475,10 @@ def scenario_from_dict(data: dict, source: str = "<scenario>") -> Scenario:
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario JSON file."""
     p = Path(path)
-    if not p.is_file():
-        raise FileNotFoundError(f"scenario file {str(p)!r} does not exist")
     try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as err:
-        raise ScenarioError(f"{p}: not valid JSON: {err}") from None
+        data = read_json(p, "scenario file")
+    except FileNotFoundError:
+        raise
+    except ValueError as err:
+        raise ScenarioError(str(err)) from None
     return scenario_from_dict(data, source=str(p))
