@@ -33,6 +33,7 @@ from meshtwin.data.site import Site
 from meshtwin.data.writer import DeepSenseWriter, SampleEncoder
 from meshtwin.gps import enu_to_latlon
 from meshtwin.parallel import Cluster, ClusterConfig
+from meshtwin.synth import fingerprint
 from meshtwin.synth.measurement import KT_MW_PER_HZ, measure_beam_powers, wideband_channel
 from meshtwin.synth.render import RenderOutput, SurfaceTable, render_sample
 from meshtwin.synth.scenario import Scenario
@@ -453,6 +454,8 @@ def generate_scenario(
 
     Each sample not yet finished is one task (:func:`sample_task`); the folder's CSV is rebuilt
     from the finished samples at the end, also after an error or an interrupt, so a rerun resumes.
+    A folder generated from other scenario settings, or holding another dataset's CSV, is
+    refused before any work (:mod:`meshtwin.synth.fingerprint`).
 
     Parameters
     ----------
@@ -483,9 +486,11 @@ def generate_scenario(
     from meshtwin.parallel import open_cluster, run_tasks
 
     root = Path(root)
+    fingerprint.check_folder(root, scenario)  # another scenario's folder: refused, untouched
     writer = DeepSenseWriter(
         root, scenario.name, site_for(scenario), jpeg_quality=min(scenario.image.jpeg_quality, 95)
     )
+    fingerprint.record(root, scenario)
     if isinstance(stride, bool) or not isinstance(stride, int) or stride < 1:
         raise ValueError(f"stride: expected a positive integer, got {stride!r}")
     wanted = range(0, scenario.num_samples, stride)

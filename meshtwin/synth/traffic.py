@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from meshtwin import geometry as geo3
 from meshtwin.geometry import SceneObject
 from meshtwin.synth.scenario import Scenario, ScenarioError
-from meshtwin.synth.world import StaticWorld, site_to_world
+from meshtwin.synth.world import DYNAMIC_NAME_RE, StaticWorld, site_to_world
 
 __all__ = ["PARK_POSITION_M", "PassPlan", "Placement", "dynamic_pool", "pass_plans", "placements"]
 
@@ -74,7 +74,11 @@ class PoolObject:
 
 
 def dynamic_pool(scenario: Scenario) -> tuple[PoolObject, ...]:
-    """The movable objects of a scenario: ``ue``, ``<kind>_<k>`` vehicles, ``person_<k>``."""
+    """The movable objects of a scenario: ``ue``, ``<kind>_<k>`` vehicles, ``person_<k>``.
+
+    These names are the dynamic objects' own (:data:`meshtwin.synth.world.DYNAMIC_NAME_RE`): a
+    static world object never has one.
+    """
     pool = [PoolObject("ue", "car", *_vehicle_mesh("car"), "metal")]
     hi = scenario.traffic.vehicles_per_pass[1]
     for kind, weight in sorted(scenario.traffic.kind_weights.items()):
@@ -84,6 +88,7 @@ def dynamic_pool(scenario: Scenario) -> tuple[PoolObject, ...]:
             ]
     for k in range(scenario.traffic.pedestrians_per_pass[1]):
         pool.append(PoolObject(f"person_{k}", "person", *_person_mesh(), "body"))
+    assert all(DYNAMIC_NAME_RE.fullmatch(p.name) for p in pool), "pool outside its namespace"
     return tuple(pool)
 
 

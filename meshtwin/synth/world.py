@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 from meshtwin import geometry as geo3
 from meshtwin.camera import rotation_bs_to_world
+from meshtwin.classes import VEHICLE_CLASSES
 from meshtwin.geometry import SceneObject
 from meshtwin.materials import ITU_MATERIAL_MAP
 from meshtwin.synth.scenario import ProceduralWorld, Scenario, ScenarioError, XMLWorld
@@ -216,18 +217,46 @@ def _car_parts(base_centre):
     return [body, cabin]
 
 
+#: The names the dynamic objects own (:func:`meshtwin.synth.traffic.dynamic_pool`): ``ue``,
+#: ``<vehicle kind>_<k>`` and ``person_<k>``. No static object may have one.
+DYNAMIC_NAME_RE = re.compile(r"ue|(?:{}|person)_\d+".format("|".join(sorted(VEHICLE_CLASSES))))
+
+#: Prefix of a static XML object renamed out of the dynamic objects' namespace.
+STATIC_RENAME_PREFIX = "world_"
+
+
+def static_names(names: list[str]) -> list[str]:
+    """The names of an XML world's objects in the scene: unchanged, except a name the dynamic
+    objects own (:data:`DYNAMIC_NAME_RE`, e.g. an XML object ``car_1``), which becomes
+    ``world_<name>`` (with more ``world_`` prefixes while that is taken)."""
+    taken = set(names)
+    out = []
+    for name in names:
+        if DYNAMIC_NAME_RE.fullmatch(name):
+            new = STATIC_RENAME_PREFIX + name
+            while new in taken:
+                new = STATIC_RENAME_PREFIX + new
+            taken.add(new)
+            name = new
+        out.append(name)
+    return out
+
+
 def xml_world(spec: XMLWorld, heading_deg: float, scenario_dir: Path) -> StaticWorld:
     """Import an XML scene: meshes, class from the object name, material from the XML material.
 
     The XML frame is taken as east/north/up; it is translated so that the BS position
     ``spec.bs_position_m`` becomes the origin. Materials that Sionna cannot evaluate at 60 GHz
     (brick, marble) are replaced through :data:`meshtwin.materials.ITU_MATERIAL_MAP` and the
-    scenario's ``material_map``.
+    scenario's ``material_map``. Classes are matched on the XML's own object names; an object
+    named like a dynamic object (``car_1``, ``ue``, ...) is renamed ``world_<name>`` in the scene
+    (:func:`static_names`), so the traffic's objects keep their own names.
     """
     from meshtwin import _rt
 
     path = resolve_xml_path(spec.path, scenario_dir)
     shapes = _rt.read_xml_shapes(path)
+    scene_names = static_names([shape[0] for shape in shapes])
     material_map = {**ITU_MATERIAL_MAP, **spec.material_map}
     patterns = [(re.compile(p), c) for p, c in spec.class_map.items()]
     offset = np.array([spec.bs_position_m[0], spec.bs_position_m[1], 0.0])
@@ -241,7 +270,7 @@ def xml_world(spec: XMLWorld, heading_deg: float, scenario_dir: Path) -> StaticW
                 f"cannot use at 60 GHz; map it in world.material_map to one of "
                 f"{', '.join(sorted(set(ITU_MATERIAL_MAP.values())))}"
             )
-        objects.append(SceneObject(name, vertices - offset, faces, cls, mat, k + 1))
+        objects.append(SceneObject(scene_names[k], vertices - offset, faces, cls, mat, k + 1))
     lanes = np.asarray(spec.lanes_m, dtype=np.float64)
     return StaticWorld(
         objects=tuple(objects),
