@@ -1,7 +1,9 @@
 """Benchmark: the two simulators and the adaptation.
 
-1. Point mode (the paper's Alg. 1, vectorised): samples per second for ``--point-samples`` UE
-   positions with 10 reflectors each.
+1. Point mode (the paper's Alg. 1) as the pipeline runs it: ``simulate_point`` on one twin per
+   call (what ``meshtwin simulate``, ``adapt`` and the benchmark call), timed on the twins of
+   step 2; beside it the batched kernel ``angular_profile`` on ``--point-samples`` UE positions
+   with 10 reflectors each, which no command calls (an upper bound for batched use).
 2. Mesh mode (Sionna RT on the twin, depth 2, diffuse scattering and diffraction) on twins built
    with oracle perception from ``--samples`` generated samples of a scenario: seconds per sample
    (a new twin per sample, so the scene build is included) and the ratio to the ground-truth
@@ -24,6 +26,9 @@ from pathlib import Path
 
 import numpy as np
 from _common import generate
+
+#: Calls of simulate_point per twin in the timing (its median over the twins is reported).
+POINT_REPEATS = 200
 
 
 def main() -> None:
@@ -49,7 +54,10 @@ def main() -> None:
     t0 = time.perf_counter()
     prof = angular_profile(ue, refl, gamma)
     dt = time.perf_counter() - t0
-    print(f"point mode: {n} samples x 10 reflectors in {dt:.2f} s = {n / dt:,.0f} samples/s")
+    print(
+        f"point-mode kernel, batched (angular_profile; no command calls it): {n} samples x 10 "
+        f"reflectors in {dt:.2f} s = {n / dt:,.0f} samples/s"
+    )
 
     x = unit_peak(prof[:100])
     y = np.roll(x, 3, axis=1)
@@ -73,16 +81,25 @@ def main() -> None:
 
         ds = read_scenario(data)
         l2, l1 = ds.site.l2, ds.site.l1
-        times, mesh_best, point_best = [], [], []
+        times, mesh_best, point_best, point_s, reflectors = [], [], [], [], []
         for row in range(len(ds)):
             twin = twin_for_sample(ds, row)
             t0 = time.perf_counter()
             res = MeshSimulator(twin, l2, l1, MeshSimConfig.of(max_depth=2)).simulate()
             times.append(time.perf_counter() - t0)
             mesh_best.append(int(np.argmax(res.l2_powers)))
-            point_best.append(
-                int(np.argmax(simulate_point(twin, l2.patterns, l1.patterns).l2_powers))
-            )
+            t0 = time.perf_counter()
+            for _ in range(POINT_REPEATS):
+                point = simulate_point(twin, l2.patterns, l1.patterns)
+            point_s.append((time.perf_counter() - t0) / POINT_REPEATS)
+            point_best.append(int(np.argmax(point.l2_powers)))
+            reflectors.append(point.num_paths - 1)
+        per = float(np.median(point_s))
+        print(
+            f"point mode as the pipeline runs it (simulate_point, one twin per call, median "
+            f"{np.median(reflectors):.0f} reflectors): {per * 1e3:.3f} ms per sample = "
+            f"{1 / per:,.0f} samples/s"
+        )
         truth = ds.beam
         warm = np.median(times[1:]) if len(times) > 1 else times[0]
         print(

@@ -1,7 +1,8 @@
 """Benchmark: twin creation from one 960x540 image with oracle perception.
 
 Generates a few samples of a scenario with ``meshtwin synth`` in a subprocess (so this process
-never loads Sionna), then builds the twin of each sample several times and prints the time per
+never loads Sionna), then builds the twin of each sample several times (with
+``meshtwin.workflows.twin_for_sample``, what ``meshtwin build`` runs) and prints the time per
 stage (median over repeats after one warm-up; the first, cold build includes importing open3d),
 the objects and triangles, and this process's peak resident memory.
 
@@ -15,7 +16,6 @@ import os
 import platform
 import tempfile
 import time
-import warnings
 from pathlib import Path
 
 from _common import generate
@@ -27,6 +27,34 @@ def _peak_rss_gib() -> float:
             if line.startswith("VmHWM:"):
                 return int(line.split()[1]) / 2**20
     return float("nan")
+
+
+def time_builds(ds, row: int, repeats: int, config, scratch: Path):
+    """Build the twin of dataset row ``row`` ``repeats + 1`` times as ``meshtwin build`` does
+    (:func:`meshtwin.workflows.twin_for_sample`: the sample's last UE fix and its track).
+
+    Returns
+    -------
+    (list of list of float, DigitalTwin)
+        Per build: perception, reconstruction, meshing, exports and perception-to-twin seconds;
+        and the last twin.
+    """
+    from meshtwin.perception.oracle import oracle_perception
+    from meshtwin.workflows import twin_for_sample
+
+    k = ds.site.camera.intrinsics
+    rows = []
+    for _ in range(repeats + 1):
+        t0 = time.perf_counter()
+        per = oracle_perception(ds.sidecar_paths[row], (k.height_px, k.width_px))
+        t1 = time.perf_counter()
+        twin = twin_for_sample(ds, row, meshing=config, perceived=per)
+        t2 = time.perf_counter()
+        twin.save(scratch / "twin")
+        t3 = time.perf_counter()
+        tim = twin.info["timings_s"]
+        rows.append([t1 - t0, tim["reconstruction"], tim["meshing"], t3 - t2, t2 - t0])
+    return rows, twin
 
 
 def main() -> None:
@@ -43,10 +71,7 @@ def main() -> None:
         import numpy as np
 
         from meshtwin.data import read_scenario
-        from meshtwin.perception.oracle import oracle_perception
-        from meshtwin.reconstruct.build import build_twin
         from meshtwin.reconstruct.meshing import MeshingConfig
-        from meshtwin.twin import TwinWarning
 
         ds = read_scenario(data)
         site = ds.site
@@ -58,21 +83,8 @@ def main() -> None:
         )
         cold = None
         for row in range(len(ds)):
-            rows = []
-            for _ in range(args.repeats + 1):
-                t0 = time.perf_counter()
-                per = oracle_perception(ds.sidecar_paths[row], shape)
-                t1 = time.perf_counter()
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore", TwinWarning)
-                    twin = build_twin(per, site, ds.ue_latlon_deg[row, 0], meshing=config)
-                t2 = time.perf_counter()
-                twin.save(Path(tmp) / "twin")
-                t3 = time.perf_counter()
-                tim = twin.info["timings_s"]
-                rows.append([t1 - t0, tim["reconstruction"], tim["meshing"], t3 - t2, t2 - t0])
-                if cold is None:
-                    cold = t2 - t0
+            rows, twin = time_builds(ds, row, args.repeats, config, Path(tmp))
+            cold = rows[0][4] if cold is None else cold
             med = np.median(np.array(rows[1:]), axis=0)
             s = twin.summary()
             print(

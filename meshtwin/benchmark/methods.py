@@ -280,14 +280,32 @@ def _gps_los(ctx: MethodContext, seed: int) -> Prediction:
     return Prediction(Rankings(gps_los_ranking(az, ctx.data.l2), gps_los_ranking(az, ctx.data.l1)))
 
 
+def e2e_training_keys(data) -> list:
+    """The end-to-end network's training samples: the seen scenarios' train splits and the
+    calibration samples, each once (a seen scenario's calibration samples are drawn from its
+    train split, so they are not added a second time).
+
+    Parameters
+    ----------
+    data : BenchmarkData
+
+    Returns
+    -------
+    list of SampleKey
+        Train samples in scenario and row order, then the calibration samples not among them.
+    """
+    keys = [(s.name, int(r)) for s in data.scenarios if s.seen for r in s.train]
+    taken = set(keys)
+    return keys + [k for k in data.cal_keys if k not in taken]
+
+
 def _e2e_batches(ctx: MethodContext):
     """Training and test inputs of the end-to-end network (prepared once per run)."""
     from meshtwin.baselines import end_to_end as e2e
     from meshtwin.tasks import measured_profiles
 
     data = ctx.data
-    train_keys = [(s.name, int(r)) for s in data.scenarios if s.seen for r in s.train]
-    train_keys += list(data.cal_keys)
+    train_keys = e2e_training_keys(data)
 
     def batch(keys):
         paths = [data.dataset(n).image_paths[r][-1] for n, r in keys]

@@ -83,17 +83,19 @@ __all__ = [
 
 # --- Thresholds ---------------------------------------------------------------------------------
 
-#: A pixel is ground when its range is within this fraction of the ground-plane range. [notes §4.4]
+#: A pixel is ground when its range is within this fraction of the ground-plane range.
+#: [docs/notes/perception-and-meshing.md §4.4]
 GROUND_TOLERANCE: float = 0.04
 
 #: Neighbouring pixels whose ranges differ by more than this fraction belong to different
-#: components. [notes §4.4]
+#: components. [docs/notes/perception-and-meshing.md §4.4]
 DEPTH_JUMP: float = 0.05
 
-#: Smallest component kept [px]. [notes §4.4]
+#: Smallest component kept [px]. [docs/notes/perception-and-meshing.md §4.4]
 MIN_COMPONENT_PX: int = 40
 
-#: Pixels farther than this [m] are sky or background, never objects. [notes §4.4: sky > 200 m]
+#: Pixels farther than this [m] are sky or background, never objects.
+#: [docs/notes/perception-and-meshing.md §4.4: sky > 200 m]
 MAX_OBJECT_RANGE_M: float = 200.0
 
 #: A pole is taller than this [m] ...

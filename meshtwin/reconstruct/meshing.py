@@ -60,7 +60,8 @@ CLASS_TRIANGLE_BUDGET = MappingProxyType(
     {"building": 400, "tree": 1500, "pole": 200, "sign": 100, "person": 300}
 )
 
-#: Smoothing of estimated (noisy) depth [px] (notes §1.5: sigma about 2 px before decimation).
+#: Smoothing of estimated (noisy) depth [px] (sigma about 2 px:
+#: docs/notes/perception-and-meshing.md §1.5).
 DEFAULT_SMOOTH_SIGMA_PX = 1.5
 
 #: The depth grid is subsampled so that it has at most this many times the triangle budget.

@@ -51,7 +51,8 @@ __all__ = [
 DEPTH_SHORT_SIDE_PX: int = 518
 DEPTH_MULTIPLE_PX: int = 14
 
-#: The disparity fit uses pixels whose ground-plane range is below this [m] (notes §4.3).
+#: The disparity fit uses pixels whose ground-plane range is below this [m]
+#: (docs/notes/perception-and-meshing.md §4.3).
 FIT_MAX_RANGE_M: float = 150.0
 #: Re-fits of the disparity / scale fit, each keeping the pixels that agree with the plane.
 FIT_ITERATIONS: int = 5
@@ -170,7 +171,8 @@ def fit_disparity_to_ground(
     no ground mask is needed. Each round fits A, B by least squares on the current inliers,
     then keeps the candidates whose fitted depth agrees with the plane's within
     ``max(tolerance, median relative residual over the candidates)``; it stops after
-    ``iterations`` rounds or when the inliers stop changing (notes §4.3).
+    ``iterations`` rounds or when the inliers stop changing
+    (``docs/notes/perception-and-meshing.md`` §4.3).
 
     Parameters
     ----------
@@ -234,6 +236,31 @@ def fit_disparity_to_ground(
     inliers = np.zeros(d.shape, dtype=bool)
     inliers[cand] = sel
     return float(a), float(b), inliers
+
+
+def _check_informative(raw: NDArray, label: str) -> None:
+    """Refuse a depth output that holds no depth: NaN or infinite everywhere, or one constant
+    value (all zeros, say), which would give a twin of the ground alone.
+
+    Parameters
+    ----------
+    raw : ndarray, shape (H, W)
+        The model's output resized to the image (:meth:`DepthModel.infer`).
+    label : str
+        The model file's name, which starts the message.
+    """
+    finite = raw[np.isfinite(raw)]
+    hint = "it gives no depth (is it the right model file, and does it run on this image?)"
+    if finite.size == 0:
+        raise PerceptionError(
+            f"{label}: the depth model's output is NaN or infinite at every pixel: {hint}"
+        )
+    lo, hi = float(finite.min()), float(finite.max())
+    if hi - lo <= 1e-9 * max(abs(hi), abs(lo), 1e-30):
+        raise PerceptionError(
+            f"{label}: the depth model's output is one constant value ({hi:.3g}) over the "
+            f"whole image: {hint}"
+        )
 
 
 def disparity_to_range(
@@ -466,6 +493,7 @@ class DepthModel:
         img = _check_image(image)
         _check_camera_size(img, camera)
         raw = self.infer(img)
+        _check_informative(raw, self._model.label)
         ground = ground_plane_range(camera) if ground_range_m is None else ground_range_m
         cos = ray_cosines(camera.intrinsics)
         if self.kind == "relative":
