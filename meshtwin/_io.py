@@ -102,8 +102,8 @@ def read_npz(path: str | os.PathLike[str], what: str = "file") -> dict[str, np.n
     """Every array of an ``.npz`` file, read into memory; a truncated or damaged file raises a
     one-line ``ValueError`` naming it."""
     p = require_file(path, what)
-    try:
-        with np.load(p, allow_pickle=False) as z:
+    try:  # opened here: np.load leaks its own handle when the zip is damaged
+        with open(p, "rb") as f, np.load(f, allow_pickle=False) as z:
             return {k: np.array(z[k]) for k in z.files}
     except (zipfile.BadZipFile, zlib.error, EOFError, ValueError, OSError, KeyError) as err:
         raise ValueError(f"{p}: {what} is damaged or not an .npz file ({err})") from None

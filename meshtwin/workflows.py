@@ -168,6 +168,8 @@ def read_image(path: str | Path, site: Site) -> NDArray:
     ndarray, shape (H, W, 3), uint8
     """
     p = Path(path)
+    if p.is_dir():
+        raise BuildError(f"image {str(p)!r} is a directory, expected an image file")
     if not p.is_file():
         raise BuildError(f"image {str(p)!r} does not exist")
     try:

@@ -69,6 +69,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def run(args: argparse.Namespace) -> int:
     """Load the scenario with the overrides given, and generate it with a progress bar."""
+    from meshtwin.synth.fingerprint import check_folder
     from meshtwin.synth.generate import generate_scenario
     from meshtwin.synth.scenario import load_scenario
 
@@ -84,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
     if changes:
         scenario = scenario.with_overrides(**changes)
     check_out(args.out, "synth", force=args.force)
+    check_folder(args.out, scenario)  # another dataset's folder: refused before any output
     print(
         f"meshtwin synth: {scenario.name}: {scenario.num_samples} samples at "
         f"{scenario.image.width_px}x{scenario.image.height_px} -> {args.out}"
