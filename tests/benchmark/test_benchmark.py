@@ -101,6 +101,63 @@ def test_tables_report_and_figures_are_written(tiny_run):
     assert "explain.png" in report and "view/top.png" in report
 
 
+#: DBA (per scenario and overall) and L1 top-1 accuracy of the tiny run, which is bit-reproducible:
+#: one test sample ranked differently moves a DBA by more than 0.004, so the tolerance of 1e-3
+#: passes float noise only. The end-to-end network is left out (torch's CPU kernels are not
+#: bit-stable across machines); its training-set size is checked instead.
+PINNED = {
+    "ceiling": (1.0, 1.0, 1.0, 0.923077),
+    "gps_los": (0.75, 0.613333, 0.697436, 0.923077),
+    "dt_point": (0.641667, 0.613333, 0.630769, 0.769231),
+    "dt_point_adapt": (0.525, 0.64, 0.569231, 0.769231),
+    "dt_point_adapt_beams": (0.670833, 0.593333, 0.641026, 0.769231),
+    "dt_mesh": (0.858333, 0.893333, 0.871795, 0.769231),
+    "dt_mesh_frame": (0.775, 0.653333, 0.728205, 0.923077),
+    "dt_mesh_adapt": (0.841667, 0.866667, 0.851282, 0.692308),
+    "dt_mesh_adapt_beams": (0.866667, 0.84, 0.85641, 0.730769),
+    "dt_mesh_calibrated": (0.866667, 0.893333, 0.876923, 0.769231),
+}
+
+
+def test_a_tiny_fixed_run_gives_the_pinned_values(tiny_run):
+    _, results, lines = tiny_run
+    assert set(PINNED) == set(METHODS) - {"end_to_end"}
+    got = {
+        m: (
+            *(results["dba"][m][k] for k in ("synth31", "synth32", "overall")),
+            results["l1_accuracy"][m]["top1"],
+        )
+        for m in PINNED
+    }
+    wrong = {
+        m: tuple(round(v, 6) for v in got[m])
+        for m in PINNED
+        if not np.allclose(got[m], PINNED[m], rtol=0, atol=1e-3)
+    }
+    assert not wrong, wrong
+    # the end-to-end network trains on synth32's 11 train samples and synth31's 6 calibration
+    # samples (synth32's 6 are among its train samples; before: counted twice, 23 in all)
+    assert [line for line in lines if "end_to_end: seed 0: trained on 17 samples" in line]
+
+
+def test_the_report_tables_hold_the_results_numbers(tiny_run):
+    from meshtwin.benchmark import get_method
+
+    out, results, _ = tiny_run
+    rows = {
+        line.split("|")[1].strip(): line
+        for line in (out / "table1_dba.md").read_text().splitlines()
+        if line.startswith("| ")
+    }
+    for m in METHODS:
+        row = rows[get_method(m).label]
+        cells = [c.strip().split(" ")[0] for c in row.split("|")[2:-1]]
+        want = [f"{results['dba'][m][k]:.3f}" for k in ("synth31", "synth32", "overall")]
+        assert cells == want, (m, row)
+    report = (out / "report.md").read_text()
+    assert f"{results['dba']['dt_mesh']['overall']:.3f}" in report
+
+
 def test_results_validation_names_the_problem():
     good = {
         "scenarios": {"s": {"seen": True, "n_test": 3}},
