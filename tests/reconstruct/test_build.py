@@ -209,9 +209,11 @@ def test_the_ue_antenna_moves_onto_the_camera_ray_of_its_car(make_twin, tiny_ds)
     assert plain.ue_seen and moved.ue_seen
     eye = moved.camera.pose.position_m
     car = next(o for o in moved.objects if o.object_id == moved.ue_object_id)
-    ray = car.points_m[:, :2].mean(axis=0) - eye[:2]
+    d = car.points_m[:, :2].astype(np.float64) - eye[:2]
+    lo, hi = np.percentile(np.unwrap(np.arctan2(d[:, 1], d[:, 0])), [1, 99])
+    ray = np.array([np.cos((lo + hi) / 2), np.sin((lo + hi) / 2)])
     to_ue = moved.ue_position_m[:2] - eye[:2]
-    # on the car's ray, at the GPS fix's range and height
+    # on the ray through the middle of the car's image extent, at the GPS fix's range and height
     sin = (ray[0] * to_ue[1] - ray[1] * to_ue[0]) / (np.linalg.norm(ray) * np.linalg.norm(to_ue))
     assert abs(sin) < 1e-6 and ray @ to_ue > 0  # float64 GPS round trips: ~1e-9
     assert np.linalg.norm(to_ue) == pytest.approx(np.linalg.norm(plain.ue_position_m[:2] - eye[:2]))
