@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike
 
-from meshtwin._io import atomic_write, read_json, read_npz
+from meshtwin._io import atomic_write, read_json, read_npz, staged_folder
 
 if TYPE_CHECKING:
     from meshtwin.beams.codebook import Codebook
@@ -204,28 +204,28 @@ def write_simulation(run: SimulationRun, out_dir: str | os.PathLike[str]) -> dic
     dict
         The content of ``result.json`` (:meth:`SimulationRun.to_dict`).
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     result = run.result
     d = run.to_dict()
-    with atomic_write(out / "result.json") as f:
-        json.dump(d, f, indent=1)
-    with atomic_write(out / "result.npz", "wb") as f:
-        np.savez(
-            f,
-            profile=result.profile,
-            l2_powers=result.l2_powers,
-            l1_powers=result.l1_powers,
-            path_azimuth_deg=result.path_azimuth_deg,
-            path_power=result.path_power,
-            path_delay_s=result.path_delay_s,
-            **_vertex_arrays(result),
+    # written into a folder beside --out and swapped in: a failure (a full disk) leaves nothing
+    with staged_folder(out_dir) as out:
+        with atomic_write(out / "result.json") as f:
+            json.dump(d, f, indent=1)
+        with atomic_write(out / "result.npz", "wb") as f:
+            np.savez(
+                f,
+                profile=result.profile,
+                l2_powers=result.l2_powers,
+                l1_powers=result.l1_powers,
+                path_azimuth_deg=result.path_azimuth_deg,
+                path_power=result.path_power,
+                path_delay_s=result.path_delay_s,
+                **_vertex_arrays(result),
+            )
+        plot_profile(
+            out / "profile.png",
+            {f"{run.mode} mode": result.profile},
+            f"{run.twin_dir}: best L2 beam {d['best_l2_beam']}, L1 beam {d['best_l1_beam']}",
         )
-    plot_profile(
-        out / "profile.png",
-        {f"{run.mode} mode": result.profile},
-        f"{run.twin_dir}: best L2 beam {d['best_l2_beam']}, L1 beam {d['best_l1_beam']}",
-    )
     return d
 
 

@@ -461,6 +461,24 @@ class DeepSenseWriter(SampleEncoder):
             f.write(record_text)
         return record
 
+    def remove_stale_temporaries(self) -> int:
+        """Remove the temporary files that writers killed mid-write left in the folder.
+
+        Call it only when no other process writes into the folder (``generate_scenario`` does,
+        before its tasks start): :func:`meshtwin._io.atomic_write` names its temporary files
+        ``.<name>.<random>.tmp`` beside their target, and a process killed between creating one
+        and renaming it leaves it behind.
+
+        Returns
+        -------
+        int
+            The number of files removed.
+        """
+        stale = [p for p in self.root.rglob(".*.tmp") if p.is_file()]
+        for p in stale:
+            p.unlink(missing_ok=True)
+        return len(stale)
+
     def is_done(self, index: int) -> bool:
         """True iff sample ``index`` was written completely (its record exists)."""
         return self.record_path(int(index)).is_file()

@@ -385,6 +385,13 @@ def encode_one(scenario: Scenario, index: int, encoder: SampleEncoder) -> tuple:
         The files, and the sample's timings and blockage flag.
     """
     result = simulate_sample(scenario, index)
+    if not np.any(np.isfinite(result.powers_mw) & (result.powers_mw > 0)):
+        raise ValueError(
+            f"{scenario.name}: sample {index}: every beam power is NaN or zero; check the "
+            f"scenario's radio settings (tx_power_dbm {scenario.radio.tx_power_dbm}, "
+            f"noise_figure_db {scenario.radio.noise_figure_db}, bandwidth_hz "
+            f"{scenario.radio.bandwidth_hz})"
+        )
     t0 = time.perf_counter()
     encoded = encoder.encode_sample(
         index=result.index + 1,
@@ -493,6 +500,7 @@ def generate_scenario(
     fingerprint.record(root, scenario)
     if isinstance(stride, bool) or not isinstance(stride, int) or stride < 1:
         raise ValueError(f"stride: expected a positive integer, got {stride!r}")
+    writer.remove_stale_temporaries()  # left by a killed earlier run
     wanted = range(0, scenario.num_samples, stride)
     todo = [i for i in wanted if not writer.is_done(i + 1)]
     skipped = len(wanted) - len(todo)

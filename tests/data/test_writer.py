@@ -272,3 +272,14 @@ def test_worker_processes_write_different_samples_at_once(tmp_path, site):
     np.testing.assert_array_equal(ds.index, indices)
     np.testing.assert_array_equal(ds.powers, np.stack([_powers(i % 3) for i in indices]))
     assert ds.sidecar_paths == tuple(root / "ground_truth" / f"sample_{i}" for i in indices)
+
+
+def test_stale_temporaries_of_a_killed_writer_are_removed(tmp_path, site):
+    w = DeepSenseWriter(tmp_path / "s", "s", site)
+    w.write_sample(1, 0, "", _image(0), _powers(0), (33.0, -111.0))
+    stale = tmp_path / "s" / "unit1" / "camera_data" / ".image_2.jpg.k3j9x.tmp"
+    stale.write_bytes(b"half a JPEG")
+    kept = sorted(p for p in (tmp_path / "s").rglob("*") if p.is_file() and p != stale)
+    assert w.remove_stale_temporaries() == 1
+    assert not stale.exists()
+    assert sorted(p for p in (tmp_path / "s").rglob("*") if p.is_file()) == kept

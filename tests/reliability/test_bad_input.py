@@ -130,3 +130,59 @@ def test_simulate_refuses_a_bad_ue_position(saved_twin, tmp_path, capsys, positi
     assert main(["simulate", str(twin), "--out", str(out)]) == 2
     _one_error_line(capsys, "simulate", str(twin / "twin.json"), "ue.position_m", needle)
     assert not out.exists()
+
+
+def test_synth_stops_when_every_power_is_nan_or_zero(tiny_file, tmp_path, capsys, monkeypatch):
+    """Radio settings within their bounds can still give no usable power (e.g. a measured
+    pattern file of zeros): the run stops on the first such sample, which is not written."""
+    from meshtwin.synth import generate as gen
+
+    real = gen.measure_beam_powers
+
+    def silent(*args, **kwargs):
+        powers, clean = real(*args, **kwargs)
+        return np.zeros_like(powers), clean
+
+    monkeypatch.setattr(gen, "measure_beam_powers", silent)
+    out = tmp_path / "out"
+    assert main(["synth", str(tiny_file), "--out", str(out), "--workers", "1"]) == 2
+    err = capsys.readouterr().err.replace("\r", "\n").splitlines()
+    err = [ln for ln in err if ln.strip() and not ln.startswith("tiny:")]  # the progress bar
+    assert len(err) == 1 and err[0].startswith("meshtwin synth: tiny: sample 0: "), err
+    assert "every beam power is NaN or zero" in err[0] and "tx_power_dbm" in err[0]
+    assert not (out / ".records").exists() or not any((out / ".records").iterdir())
+
+
+@pytest.mark.parametrize("command", ["simulate", "build"])
+def test_a_full_disk_is_one_line_and_leaves_nothing(
+    saved_twin, tiny_dataset, tmp_path, capsys, monkeypatch, command
+):
+    import errno
+
+    from meshtwin import _io
+
+    real = _io.os.fdopen
+
+    class Full:
+        def __init__(self, f):
+            self.f = f
+
+        def write(self, _data):
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            self.f.close()
+
+    monkeypatch.setattr(_io.os, "fdopen", lambda *a, **k: Full(real(*a, **k)))
+    out = tmp_path / "o"
+    argv = {
+        "simulate": ["simulate", str(saved_twin), "--mode", "point"],
+        "build": ["build", str(tiny_dataset), "--index", "1"],
+    }[command]
+    assert main([*argv, "--out", str(out)]) == 2
+    _one_error_line(capsys, command, "No space left on device")
+    assert not out.exists()
+    assert not [p for p in tmp_path.rglob("*") if p.name.endswith(".tmp")]

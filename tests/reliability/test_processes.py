@@ -1,6 +1,7 @@
 """Processes: the Dask workers of ``meshtwin synth`` exit with their parent, even when it is
 killed (the first release's process pool left them running, about 600 MB each, until every
-queued sample was done)."""
+queued sample was done), and a rerun after the kill completes the folder exactly as an
+uninterrupted run writes it."""
 
 import signal
 import subprocess
@@ -10,11 +11,20 @@ import time
 import psutil
 
 
-def test_workers_exit_when_the_parent_is_killed(tiny_file, tmp_path):
+def _files(root):
+    return {
+        str(p.relative_to(root)): p.read_bytes()
+        for p in sorted(root.rglob("*"))
+        if p.is_file() and p.name != "summary.json"
+    }
+
+
+def test_a_killed_generation_reruns_to_the_uninterrupted_files(tiny_file, tmp_path):
     out = tmp_path / "out"
     argv = [sys.executable, "-m", "meshtwin", "synth", str(tiny_file), "--out", str(out)]
+    argv += ["--samples", "24"]
     proc = subprocess.Popen(
-        [*argv, "--samples", "60", "--workers", "2"],
+        [*argv, "--workers", "2"],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
