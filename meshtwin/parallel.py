@@ -14,7 +14,7 @@ Three ways to run, chosen by :class:`ClusterConfig`:
 * ``scheduler="tcp://host:8786"``: the cluster someone started with ``dask scheduler`` and
   ``dask worker tcp://host:8786`` (on any number of machines); nothing is started or stopped.
 
-This module is the thin adapter around ``distributed``: nothing else in meshtwin imports it.
+This module is the thin adapter around ``distributed``: no other meshtwin module imports Dask.
 """
 
 from __future__ import annotations

@@ -107,3 +107,20 @@ def test_no_library_module_imports_the_command_line():
         and any(e.startswith("meshtwin.cli") for e in edges)
     ]
     assert offenders == []
+
+
+def test_only_the_parallel_adapter_imports_dask():
+    """Dask is reached through meshtwin.parallel alone (a thin adapter, as for Sionna RT)."""
+    offenders = []
+    for path in PKG.rglob("*.py"):
+        if _module_name(path) == "meshtwin.parallel":
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and not node.level:
+                names = [node.module or ""]
+            if any(n.split(".")[0] in ("dask", "distributed") for n in names):
+                offenders.append(_module_name(path))
+    assert offenders == []
