@@ -28,11 +28,16 @@ __all__ = [
     "read_json",
     "read_npz",
     "read_text",
+    "remove_stale_temporaries",
     "require_file",
     "staged_folder",
     "swap_in",
     "umask",
 ]
+
+
+#: Suffix of the temporary files of :func:`atomic_write` (named ``.<name>.<random>.tmp``).
+TEMP_SUFFIX = ".tmp"
 
 
 def umask() -> int:
@@ -127,7 +132,7 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO]:
         raise ValueError(f"atomic_write(mode): expected 'w' or 'wb', got {mode!r}")
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=TEMP_SUFFIX, dir=p.parent)
     try:
         os.chmod(fd, 0o666 & ~umask())
         with os.fdopen(fd, mode, **({"encoding": "utf-8"} if mode == "w" else {})) as f:
@@ -136,6 +141,16 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO]:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def remove_stale_temporaries(folder: str | os.PathLike[str]) -> int:
+    """Remove the temporary files of :func:`atomic_write` under ``folder`` (any depth): what a
+    process killed between creating one and renaming it left behind. Call it only when no other
+    process writes there. Returns the number of files removed."""
+    stale = [p for p in Path(folder).rglob(f".*{TEMP_SUFFIX}") if p.is_file()]
+    for p in stale:
+        p.unlink(missing_ok=True)
+    return len(stale)
 
 
 def swap_in(stage: str | os.PathLike[str], final: str | os.PathLike[str]) -> Path:

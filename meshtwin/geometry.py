@@ -22,6 +22,7 @@ __all__ = [
     "check_mesh",
     "cylinder",
     "icosphere",
+    "merge",
     "point_in_mesh",
     "quad",
     "transform",
@@ -177,6 +178,24 @@ def quad(corners_m: ArrayLike):
     if v.shape != (4, 3):
         raise ValueError(f"quad(corners_m): expected shape (4, 3), got {v.shape}")
     return v, np.array([[0, 1, 2], [0, 2, 3]], dtype=np.int64)
+
+
+def merge(parts) -> tuple[NDArray, NDArray]:
+    """One mesh from several: ``parts`` is a sequence of (vertices (n_i, 3), faces (m_i, 3));
+    returns the stacked vertices (sum n_i, 3) and faces (sum m_i, 3), re-indexed.
+
+    Examples
+    --------
+    >>> v, f = merge([box([1, 1, 1]), box([1, 1, 1], [3, 0, 0])])
+    >>> v.shape, f.shape, int(f.max())
+    ((16, 3), (24, 3), 15)
+    """
+    verts, faces, offset = [], [], 0
+    for v, f in parts:
+        verts.append(np.asarray(v))
+        faces.append(np.asarray(f) + offset)
+        offset += len(v)
+    return np.concatenate(verts), np.concatenate(faces)
 
 
 def point_in_mesh(point_m: ArrayLike, vertices_m: NDArray, faces: NDArray) -> bool:

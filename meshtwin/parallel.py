@@ -106,7 +106,7 @@ class ClusterConfig:
     def describe(self) -> str:
         """One line for logs: where the tasks run."""
         if self.scheduler is not None:
-            return f"Dask cluster at {self.scheduler}"
+            return f"the Dask cluster at {self.scheduler}"
         if self.in_process:
             return "in this process"
         return f"LocalCluster of {self.num_workers} worker processes"
@@ -200,7 +200,7 @@ def open_cluster(
     with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_WORKER_DEATHS}):
         if config.scheduler is not None:
             client = _connect(config.scheduler, config.connect_timeout_s)
-            log(f"dask: connected to {config.scheduler} ({_worker_count(client)} workers)")
+            log(f"dask: {config.describe()} ({_worker_count(client)} workers)")
             try:
                 yield Cluster(config, client)
             finally:
@@ -219,10 +219,7 @@ def open_cluster(
         try:
             client = Client(cluster, set_as_default=False)
             try:
-                log(
-                    f"dask: LocalCluster of {config.num_workers} worker processes; dashboard "
-                    f"{client.dashboard_link}"
-                )
+                log(f"dask: {config.describe()}; dashboard {client.dashboard_link}")
                 yield Cluster(config, client, max(1, default_workers() // config.num_workers))
             finally:
                 client.close()

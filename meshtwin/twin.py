@@ -116,6 +116,13 @@ class TwinObject:
     visible_mesh: Any = None
 
 
+def _mesh_entry(mesh, file: str) -> dict | None:
+    """A mesh's entry in ``twin.json`` (None without a mesh)."""
+    if mesh is None:
+        return None
+    return {"file": file, "method": mesh.method, "num_faces": len(mesh.faces)}
+
+
 @dataclasses.dataclass(frozen=True)
 class DigitalTwin:
     """The twin of one image. See the module docstring for the exports.
@@ -224,20 +231,8 @@ class DigitalTwin:
                         "azimuth_deg": o.reflector.azimuth_deg,
                         "reflectance": o.reflector.reflectance,
                     },
-                    "mesh": None
-                    if o.mesh is None
-                    else {
-                        "file": f"meshes/{o.name}.ply",
-                        "method": o.mesh.method,
-                        "num_faces": len(o.mesh.faces),
-                    },
-                    "visible_mesh": None
-                    if o.visible_mesh is None
-                    else {
-                        "file": f"meshes/{o.name}.visible.ply",
-                        "method": o.visible_mesh.method,
-                        "num_faces": len(o.visible_mesh.faces),
-                    },
+                    "mesh": _mesh_entry(o.mesh, f"meshes/{o.name}.ply"),
+                    "visible_mesh": _mesh_entry(o.visible_mesh, f"meshes/{o.name}.visible.ply"),
                 }
             )
         return {

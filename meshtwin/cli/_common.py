@@ -69,26 +69,26 @@ def parse_latlon(text: str) -> tuple[float, float]:
     return lat, lon
 
 
-def non_negative_int(text: str) -> int:
-    """An integer >= 0 (a seed); an argparse ``type``."""
+def _int_at_least(text: str, minimum: int) -> int:
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"expected an integer >= {minimum}, got {text!r}"
+        ) from None
+    if value < minimum:
+        raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}, got {text!r}")
     return value
+
+
+def non_negative_int(text: str) -> int:
+    """An integer >= 0 (a seed); an argparse ``type``."""
+    return _int_at_least(text, 0)
 
 
 def positive_int(text: str) -> int:
     """An integer >= 1 (a count); an argparse ``type``."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return value
+    return _int_at_least(text, 1)
 
 
 def out_option(help: str, *, default: str | None = None) -> argparse.ArgumentParser:
@@ -206,7 +206,7 @@ def cluster_options() -> argparse.ArgumentParser:
     parser, group = _parent("parallel execution (Dask)")
     group.add_argument(
         "--workers",
-        type=int,
+        type=positive_int,
         metavar="K",
         help="worker processes of the Dask LocalCluster this command starts and stops "
         f"(default: one per CPU core, {default_workers()} here); 1 runs everything in this "
@@ -233,8 +233,6 @@ def cluster_config(args: argparse.Namespace):
     """The :class:`~meshtwin.parallel.ClusterConfig` of :func:`cluster_options`' arguments."""
     from meshtwin.parallel import ClusterConfig
 
-    if args.workers is not None and args.workers < 1:
-        raise ValueError(f"--workers: expected an integer >= 1, got {args.workers}")
     return ClusterConfig(workers=args.workers, scheduler=args.scheduler, gather=args.gather)
 
 

@@ -40,7 +40,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from PIL import Image
 
-from meshtwin._io import atomic_write, read_json, read_text
+from meshtwin._io import atomic_write, read_json, read_text, remove_stale_temporaries
 from meshtwin.data.deepsense import GROUND_TRUTH_DIR, SITE_FILE_NAME
 from meshtwin.data.site import Site, load_site, save_site
 from meshtwin.metrics import MISSING_BEAM, best_beam
@@ -462,22 +462,16 @@ class DeepSenseWriter(SampleEncoder):
         return record
 
     def remove_stale_temporaries(self) -> int:
-        """Remove the temporary files that writers killed mid-write left in the folder.
-
-        Call it only when no other process writes into the folder (``generate_scenario`` does,
-        before its tasks start): :func:`meshtwin._io.atomic_write` names its temporary files
-        ``.<name>.<random>.tmp`` beside their target, and a process killed between creating one
-        and renaming it leaves it behind.
+        """Remove the temporary files that writers killed mid-write left in the folder
+        (:func:`meshtwin._io.remove_stale_temporaries`); call it only when no other process
+        writes into the folder (``generate_scenario`` does, before its tasks start).
 
         Returns
         -------
         int
             The number of files removed.
         """
-        stale = [p for p in self.root.rglob(".*.tmp") if p.is_file()]
-        for p in stale:
-            p.unlink(missing_ok=True)
-        return len(stale)
+        return remove_stale_temporaries(self.root)
 
     def is_done(self, index: int) -> bool:
         """True iff sample ``index`` was written completely (its record exists)."""

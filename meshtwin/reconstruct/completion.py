@@ -129,15 +129,6 @@ def _street_axis(bs: BSPose) -> NDArray:
     return _unit(bs.rotation[:2, 1])
 
 
-def _merge(parts) -> tuple[NDArray, NDArray]:
-    verts, faces, offset = [], [], 0
-    for v, f in parts:
-        verts.append(v)
-        faces.append(f + offset)
-        offset += len(v)
-    return np.concatenate(verts), np.concatenate(faces)
-
-
 # --- vehicles -----------------------------------------------------------------------------------
 
 
@@ -399,7 +390,7 @@ def tree_volume(points_m: NDArray, eye_m: NDArray) -> tuple[NDArray, NDArray, di
     c_xy = view * c_along + _perp(view) * c_lat
     crown_mesh = geo3.icosphere(1.0, [c_xy[0], c_xy[1], z_lo + r_v], 1, scale=(r_h, r_h, r_v))
     trunk = geo3.cylinder(TREE_TRUNK_RADIUS_M, z_lo + r_v, [c_xy[0], c_xy[1], 0.0], 10)
-    v, f = _merge([trunk, crown_mesh])
+    v, f = geo3.merge([trunk, crown_mesh])
     return v, f, {"crown_radii_m": (r_h, r_v), "crown_base_m": z_lo}
 
 

@@ -50,12 +50,7 @@ def _vehicle_mesh(kind: str) -> tuple[NDArray, NDArray]:
         parts = [cab, cargo]
     else:
         parts = [geo3.box([w, length, h - 0.3], [0, 0, 0.3])]
-    verts, faces, off = [], [], 0
-    for v, f in parts:
-        verts.append(v)
-        faces.append(f + off)
-        off += len(v)
-    return np.concatenate(verts), np.concatenate(faces)
+    return geo3.merge(parts)
 
 
 def _person_mesh() -> tuple[NDArray, NDArray]:

@@ -174,7 +174,7 @@ def procedural_world(spec: ProceduralWorld, heading_deg: float, rng: np.random.G
         arm_dir = 1.0 if near else -1.0
         post = geo3.cylinder(0.12, height, [x, yp, 0.0], 10)
         arm = geo3.box([1.6, 0.12, 0.12], [x + arm_dir * 0.8, yp, height - 0.25])
-        b.add(f"pole_{j}", _merge([post, arm]), "pole", "metal")
+        b.add(f"pole_{j}", geo3.merge([post, arm]), "pole", "metal")
         lamps.append([x + arm_dir * 1.5, yp, height - 0.3])
         if rng.random() < spec.sign_share:
             sign = geo3.box([0.06, 0.8, 0.8], [x + arm_dir * 0.15, yp, 2.2])
@@ -183,7 +183,7 @@ def procedural_world(spec: ProceduralWorld, heading_deg: float, rng: np.random.G
     # parked cars in the parking strip
     for j in range(spec.num_parked_cars):
         yc = float(rng.uniform(-half * 0.7, half * 0.7))
-        mesh = _merge(_car_parts([parking_x, yc, 0.0]))
+        mesh = geo3.merge(_car_parts([parking_x, yc, 0.0]))
         b.add(f"parked_car_{j}", mesh, "car", "metal")
 
     lane_dirs = np.where(np.arange(spec.num_lanes) < spec.num_lanes / 2, 1, -1)
@@ -198,15 +198,6 @@ def procedural_world(spec: ProceduralWorld, heading_deg: float, rng: np.random.G
         lamps_m=site_to_world(np.array(lamps).reshape(-1, 3), heading_deg),
         heading_deg=float(heading_deg),
     )
-
-
-def _merge(parts):
-    verts, faces, offset = [], [], 0
-    for v, f in parts:
-        verts.append(v)
-        faces.append(f + offset)
-        offset += len(v)
-    return np.concatenate(verts), np.concatenate(faces)
 
 
 def _car_parts(base_centre):
