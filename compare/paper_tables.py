@@ -84,6 +84,14 @@ def main(argv=None) -> int:
         help="frequencies the mesh mode averages beam powers over (default: 32 for the default "
         "set's wideband receiver, 1 for the harsh set's narrowband one)",
     )
+    p.add_argument(
+        "--mesh-combining",
+        choices=["incoherent", "coherent"],
+        default="incoherent",
+        help="how the mesh rows add paths up in a beam: incoherent (default; the expected power "
+        "over the paths' unknown relative phases) or coherent (exact geometry); the "
+        "dt_mesh_coherent row always adds coherently",
+    )
     p.add_argument("--material-samples", type=int, default=10)
     p.add_argument("--material-iterations", type=int, default=15)
     p.add_argument("--sgd-epochs", type=int, default=3000)
@@ -107,6 +115,7 @@ def main(argv=None) -> int:
         mesh_samples_per_src=a.mesh_rays,
         mesh_subcarriers=a.mesh_subcarriers
         or (MEASUREMENT_SUBCARRIERS if a.scenario_set == "default" else 1),
+        mesh_combining=a.mesh_combining,
         material_samples=a.material_samples,
         material_iterations=a.material_iterations,
         sgd_epochs=a.sgd_epochs,

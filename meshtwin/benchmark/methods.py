@@ -19,10 +19,12 @@ Registration order is table order. The built-in methods:
 ``dt_point``                  the paper's point-reflector twin, Eq. 2
 ``dt_point_adapt``            ... with the linear map M fitted on the calibration set
 ``dt_point_adapt_beams``      ... with M fitted to the measured beam powers (ours)
-``dt_mesh``                   Sionna RT on the mesh twin (its coherent beam powers); the
+``dt_mesh``                   Sionna RT on the mesh twin (its paths' beam powers added
+                              incoherently, ``BenchmarkConfig.mesh_combining``); the
                               twin's objects completed from class priors and the UE's car
                               added (``BenchmarkConfig.mesh_completion``, ``mesh_ue_body``)
 ``dt_mesh_frame``             the ablation: the per-frame twin of visible surfaces only
+``dt_mesh_coherent``          the ablation: ``dt_mesh``'s paths added coherently
 ``dt_mesh_adapt``             the mesh twin's profile with M, Eq. 2
 ``dt_mesh_adapt_beams``       ... with M fitted to the measured beam powers (ours)
 ``dt_mesh_calibrated``        the mesh twin with per-class materials and gains fitted
@@ -407,6 +409,19 @@ def _dt_mesh_frame(ctx: MethodContext, seed: int) -> Prediction:
     """The ablation: the per-frame twin of visible surfaces only (no completion, no UE body)."""
     twins = ctx.require_twins()
     return Prediction(_stacked(twins.frame_l2_rank, twins.frame_l1_rank, ctx.data.test_keys))
+
+
+@register(
+    "dt_mesh_coherent",
+    label="DT-mesh-coherent (paths added coherently)",
+    trained_on="nothing",
+    stochastic=False,
+    twin="mesh",
+)
+def _dt_mesh_coherent(ctx: MethodContext, seed: int) -> Prediction:
+    """The ablation: ``dt_mesh``'s paths added coherently, as an exactly known geometry would."""
+    twins = ctx.require_twins()
+    return Prediction(_stacked(twins.coherent_l2_rank, twins.coherent_l1_rank, ctx.data.test_keys))
 
 
 register(

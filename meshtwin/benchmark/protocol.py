@@ -126,6 +126,12 @@ class BenchmarkConfig:
         Frequencies the mesh mode averages its beam powers over, across
         :data:`~meshtwin.constants.MEASUREMENT_BANDWIDTH_HZ` (as the receiver measures them);
         1: the narrowband power at the carrier (the first release).
+    mesh_combining : {"incoherent", "coherent"}
+        How the mesh rows add paths up in a beam
+        (:attr:`~meshtwin.propagation.sionna_mesh.MeshSimConfig.combining`): ``"incoherent"``
+        (default), the expected beam power over unknown path phases, since a reconstructed
+        twin's geometry is off by far more than a wavelength; ``"coherent"``, the exact-geometry
+        sum (the first releases). The ``dt_mesh_coherent`` ablation row always adds coherently.
     material_samples, material_iterations : int
         Calibration samples and Adam steps of the material fit.
     e2e_image_size : (height, width)
@@ -163,6 +169,7 @@ class BenchmarkConfig:
     mesh_ue_body: bool = True
     mesh_ue_from_image: bool = True
     mesh_subcarriers: int = MEASUREMENT_SUBCARRIERS
+    mesh_combining: str = "incoherent"
     material_samples: int = 10
     material_iterations: int = 15
     e2e_image_size: tuple[int, int] = (128, 224)

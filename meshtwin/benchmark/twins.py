@@ -45,6 +45,9 @@ class TwinPredictions:
     frame_l2_rank, frame_l1_rank : dict of SampleKey -> ndarray of int, shape (64,), (6,)
         The same ranks of the per-frame, visible-surface twin (the ``dt_mesh_frame`` ablation);
         empty when it was not run.
+    coherent_l2_rank, coherent_l1_rank : dict of SampleKey -> ndarray of int, shape (64,), (6,)
+        The mesh rows' twin's beams ranked by coherently added paths (the ``dt_mesh_coherent``
+        ablation; the same paths as ``mesh_l2_rank``, recombined); empty without the mesh mode.
     fallbacks : dict of str -> int
         ``ue_inside_mesh`` and ``no_paths`` counts.
     seconds : dict of str -> float
@@ -61,6 +64,8 @@ class TwinPredictions:
     seconds: dict
     frame_l2_rank: dict = dataclasses.field(default_factory=dict)
     frame_l1_rank: dict = dataclasses.field(default_factory=dict)
+    coherent_l2_rank: dict = dataclasses.field(default_factory=dict)
+    coherent_l1_rank: dict = dataclasses.field(default_factory=dict)
 
     def seconds_per_twin(self, mode: str) -> float | None:
         """Twin building plus ``mode``'s simulation [s] per twin (None if ``mode`` never ran);
@@ -80,6 +85,7 @@ def mesh_sim_config(cfg: BenchmarkConfig):
         samples_per_src=cfg.mesh_samples_per_src,
         subcarriers=cfg.mesh_subcarriers,
         bandwidth_hz=MEASUREMENT_BANDWIDTH_HZ,
+        combining=cfg.mesh_combining,
     )
 
 
@@ -92,13 +98,18 @@ def _ranks_of_profile(profile: NDArray, l2, l1) -> tuple[NDArray, NDArray]:
     )
 
 
-def mesh_ranks(twin, l2, l1, sim_cfg, point_profile, flags: dict):
+def mesh_ranks(twin, l2, l1, sim_cfg, point_profile, flags: dict, coherent: list | None = None):
     """(profile, L2 ranks, L1 ranks) of a twin in mesh mode, with the documented fallback to the
     point-mode profile where the mesh mode cannot run or finds no path (counted in ``flags``:
     ``ue_inside_mesh``, ``no_paths``). ``point_profile`` (180,), or None to simulate it only when
-    the fallback needs it."""
+    the fallback needs it. A list given as ``coherent`` receives the (L2, L1) ranks of the same
+    paths added coherently (the fallback's ranks where it applies)."""
     from meshtwin.propagation.point_reflector import simulate_point
-    from meshtwin.propagation.sionna_mesh import MeshSimulator, UEInsideMeshError
+    from meshtwin.propagation.sionna_mesh import (
+        MeshSimulator,
+        UEInsideMeshError,
+        beam_powers_of_paths,
+    )
 
     try:
         res = MeshSimulator(twin, l2, l1, sim_cfg).simulate()
@@ -109,7 +120,15 @@ def mesh_ranks(twin, l2, l1, sim_cfg, point_profile, flags: dict):
         flags["no_paths"] += int(res is not None)
         if point_profile is None:
             point_profile = simulate_point(twin, l2.patterns, l1.patterns).profile
-        return (point_profile, *_ranks_of_profile(point_profile, l2, l1))
+        ranks = _ranks_of_profile(point_profile, l2, l1)
+        if coherent is not None:
+            coherent.extend(ranks)
+        return (point_profile, *ranks)
+    if coherent is not None:
+        cfg = dataclasses.replace(sim_cfg, combining="coherent")
+        for cb in (l2, l1):
+            powers = beam_powers_of_paths(cb, res.path_coefficients, res.path_delay_s, cfg)
+            coherent.append(np.argsort(-powers, kind="stable"))
     return (
         res.profile,
         np.argsort(-res.l2_powers, kind="stable"),
@@ -171,6 +190,8 @@ class TwinTaskResult:
     frame_l1_rank: NDArray | None
     flags: dict
     seconds: dict
+    coherent_l2_rank: NDArray | None = None
+    coherent_l1_rank: NDArray | None = None
 
 
 def twin_task(row: int, ds, settings: TwinTaskSettings) -> TwinTaskResult:
@@ -194,8 +215,9 @@ def twin_task(row: int, ds, settings: TwinTaskSettings) -> TwinTaskResult:
     tc = time.perf_counter()
     seconds["twin"], seconds["point"] = tb - ta, tc - tb
     mesh = rank2 = rank1 = frame2 = frame1 = None
+    coherent: list = []
     if st.use_mesh:
-        mesh, rank2, rank1 = mesh_ranks(twin, st.l2, st.l1, st.sim_cfg, point, flags)
+        mesh, rank2, rank1 = mesh_ranks(twin, st.l2, st.l1, st.sim_cfg, point, flags, coherent)
         td = time.perf_counter()
         seconds["mesh"] = td - tc
         if st.frame:
@@ -204,7 +226,9 @@ def twin_task(row: int, ds, settings: TwinTaskSettings) -> TwinTaskResult:
             else:
                 _, frame2, frame1 = mesh_ranks(frame_twin, st.l2, st.l1, st.sim_cfg, point, flags)
             seconds["mesh_frame"] = time.perf_counter() - td
-    return TwinTaskResult(twin, point, mesh, rank2, rank1, frame2, frame1, flags, seconds)
+    return TwinTaskResult(
+        twin, point, mesh, rank2, rank1, frame2, frame1, flags, seconds, *(coherent or (None, None))
+    )
 
 
 def simulate_twins(
@@ -255,7 +279,7 @@ def simulate_twins(
         l1=data.l1,
     )
     twins, point, mesh, rank2, rank1 = {}, {}, {}, {}, {}
-    frame2, frame1 = {}, {}
+    frame2, frame1, coherent2, coherent1 = {}, {}, {}, {}
     flags = {"ue_inside_mesh": 0, "no_paths": 0}
     seconds = {"twin": 0.0, "point": 0.0, "mesh": 0.0, "mesh_frame": 0.0}
     for s in data.scenarios:
@@ -277,6 +301,7 @@ def simulate_twins(
                     res.mesh_l2_rank,
                     res.mesh_l1_rank,
                 )
+                coherent2[key], coherent1[key] = res.coherent_l2_rank, res.coherent_l1_rank
             if frame:
                 frame2[key], frame1[key] = res.frame_l2_rank, res.frame_l1_rank
     log(
@@ -284,4 +309,6 @@ def simulate_twins(
         + (f" (completion {meshing.completion}, UE body {meshing.ue_body})" if completed else "")
         + (f" (fallbacks: {flags})" if any(flags.values()) else "")
     )
-    return TwinPredictions(twins, point, mesh, rank2, rank1, flags, seconds, frame2, frame1)
+    return TwinPredictions(
+        twins, point, mesh, rank2, rank1, flags, seconds, frame2, frame1, coherent2, coherent1
+    )

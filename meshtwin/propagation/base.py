@@ -60,12 +60,19 @@ class SimulationResult:
     path_object: tuple[str, ...]
     mode: str
     path_vertices_m: tuple[NDArray, ...] | None = None
+    path_coefficients: NDArray | None = None
 
     def __post_init__(self) -> None:
         v = self.path_vertices_m
         if v is not None and len(v) != self.path_power.size:
             raise ValueError(
                 f"path_vertices_m has {len(v)} entries for {self.path_power.size} paths"
+            )
+        c = self.path_coefficients
+        if c is not None and (c.ndim != 2 or c.shape[1] != self.path_power.size):
+            raise ValueError(
+                f"path_coefficients: expected shape (num_antennas, {self.path_power.size}), got "
+                f"{c.shape}"
             )
 
     @property

@@ -2,8 +2,9 @@
 
 The UE transmits from its GPS position (antenna height from the site file); the BS receives with
 its 16-element array at its pose (:mod:`meshtwin._rt`). Beam powers are |w_k^H h|^2 of the
-coherent per-element channel; the profile is the path powers at their exact arrival azimuths
-convolved with the receiver response s(alpha)
+coherent per-element channel, or the sum of the paths' own beam powers (the expectation over
+unknown path phases, :attr:`MeshSimConfig.combining`); the profile is the path powers at their
+exact arrival azimuths convolved with the receiver response s(alpha)
 (:func:`meshtwin.propagation.base.profile_from_paths`), so that both simulators feed Eq. 2 and
 the adaptation alike. A :class:`MeshSimulator` builds the scene once and reuses it for every UE
 position.
@@ -23,7 +24,17 @@ from meshtwin.geometry import point_in_mesh
 from meshtwin.propagation.base import SimulationResult, profile_from_paths
 from meshtwin.propagation.wideband import wideband_channel
 
-__all__ = ["MESH_TRACE_DEFAULTS", "MeshSimConfig", "MeshSimulator", "UEInsideMeshError"]
+__all__ = [
+    "COMBINING_MODES",
+    "MESH_TRACE_DEFAULTS",
+    "MeshSimConfig",
+    "MeshSimulator",
+    "UEInsideMeshError",
+    "beam_powers_of_paths",
+]
+
+#: How the mesh mode adds paths up in a beam (:attr:`MeshSimConfig.combining`).
+COMBINING_MODES = ("coherent", "incoherent")
 
 
 class UEInsideMeshError(ValueError):
@@ -60,6 +71,14 @@ class MeshSimConfig:
         power detector measures them; 1 (default): |w^H h|^2 at the carrier.
     bandwidth_hz : float
         The receiver's measured bandwidth [Hz].
+    combining : {"coherent", "incoherent"}
+        How the paths add up in a beam. ``"coherent"`` (default): |w^H h|^2 of the summed
+        per-element channel, the physics of one exactly known geometry. ``"incoherent"``: the sum
+        over paths of each path's own beam power, sum_p |w^H c_p|^2, which is the expected
+        coherent beam power when the paths' relative phases are unknown (independent and uniform):
+        the right estimate for a reconstructed twin, whose geometry is off by decimetres, a
+        hundred wavelengths at 60 GHz, so that its predicted relative phases carry no information
+        (:data:`COMBINING_MODES`). ``subcarriers`` plays no role then.
 
     Examples
     --------
@@ -72,8 +91,14 @@ class MeshSimConfig:
     trace: _rt.TraceConfig = dataclasses.field(default_factory=_default_trace)
     subcarriers: int = 1
     bandwidth_hz: float = 0.0
+    combining: str = "coherent"
 
     def __post_init__(self) -> None:
+        if self.combining not in COMBINING_MODES:
+            raise ValueError(
+                f"MeshSimConfig.combining: expected one of {', '.join(COMBINING_MODES)}, got "
+                f"{self.combining!r}"
+            )
         if isinstance(self.subcarriers, bool) or int(self.subcarriers) < 1:
             raise ValueError(f"MeshSimConfig.subcarriers: expected >= 1, got {self.subcarriers!r}")
         if self.subcarriers > 1 and not (np.isfinite(self.bandwidth_hz) and self.bandwidth_hz > 0):
@@ -83,7 +108,13 @@ class MeshSimConfig:
             )
 
     @classmethod
-    def of(cls, subcarriers: int = 1, bandwidth_hz: float = 0.0, **trace_fields) -> MeshSimConfig:
+    def of(
+        cls,
+        subcarriers: int = 1,
+        bandwidth_hz: float = 0.0,
+        combining: str = "coherent",
+        **trace_fields,
+    ) -> MeshSimConfig:
         """The mesh mode's defaults with some :class:`meshtwin._rt.TraceConfig` fields replaced.
 
         Parameters
@@ -98,7 +129,12 @@ class MeshSimConfig:
             ``refraction``, ``seed``, ...).
         """
         trace = _rt.TraceConfig(**{**MESH_TRACE_DEFAULTS, **trace_fields})
-        return cls(trace=trace, subcarriers=int(subcarriers), bandwidth_hz=float(bandwidth_hz))
+        return cls(
+            trace=trace,
+            subcarriers=int(subcarriers),
+            bandwidth_hz=float(bandwidth_hz),
+            combining=combining,
+        )
 
 
 class MeshSimulator:
@@ -170,20 +206,13 @@ class MeshSimulator:
             if paths.num_paths
             else np.ones(0)
         )
-        if self.config.subcarriers > 1 and paths.num_paths:
-            h = wideband_channel(
-                paths.coefficients * path_gain[None, :],
-                paths.delay_s,
-                self.config.bandwidth_hz,
-                self.config.subcarriers,
-            )  # (subcarriers, num_antennas)
-        else:
-            h = (paths.coefficients @ path_gain)[None]
+        coefficients = paths.coefficients * path_gain[None, :]
         power = paths.power * path_gain**2
+        cfg = self.config
         return SimulationResult(
             profile=profile_from_paths(paths.azimuth_deg, power),
-            l2_powers=self.l2.beam_powers(h).mean(axis=0),
-            l1_powers=self.l1.beam_powers(h).mean(axis=0),
+            l2_powers=beam_powers_of_paths(self.l2, coefficients, paths.delay_s, cfg),
+            l1_powers=beam_powers_of_paths(self.l1, coefficients, paths.delay_s, cfg),
             path_azimuth_deg=paths.azimuth_deg,
             path_power=power,
             path_delay_s=paths.delay_s,
@@ -191,4 +220,59 @@ class MeshSimulator:
             path_object=tuple(first),
             mode="mesh",
             path_vertices_m=paths.path_vertices(),
+            path_coefficients=coefficients,
         )
+
+
+def beam_powers_of_paths(
+    codebook: Codebook, coefficients: ArrayLike, delay_s: ArrayLike, config: MeshSimConfig
+) -> np.ndarray:
+    """Beam powers of a set of paths, combined as ``config.combining`` says.
+
+    Parameters
+    ----------
+    codebook : Codebook
+        With weights.
+    coefficients : array_like, shape (num_antennas, num_paths), complex
+        Per-element, per-path coefficients at the carrier.
+    delay_s : array_like, shape (num_paths,)
+        Path delays [s].
+    config : MeshSimConfig
+        ``combining``; ``subcarriers`` and ``bandwidth_hz`` of the coherent mode.
+
+    Returns
+    -------
+    ndarray, shape (num_beams,)
+        Linear power (the coherent mode's mean over the subcarriers; the incoherent mode's sum
+        over paths of |w^H c_p|^2). Zeros without paths.
+
+    Examples
+    --------
+    Two equal paths from one direction in opposite phase cancel coherently; incoherently their
+    powers add:
+
+    >>> from meshtwin.beams import l2_codebook, steering_vector
+    >>> l2 = l2_codebook()
+    >>> a = steering_vector(l2.steering_deg[5])[:, None]
+    >>> c = np.hstack([a, -a])
+    >>> coh = MeshSimConfig()
+    >>> inc = MeshSimConfig(combining="incoherent")
+    >>> float(beam_powers_of_paths(l2, c, np.zeros(2), coh)[5])
+    0.0
+    >>> float(beam_powers_of_paths(l2, c, np.zeros(2), inc)[5])
+    32.0
+    """
+    c = np.asarray(coefficients)
+    if c.ndim != 2 or c.shape[0] != codebook.weights.shape[1]:
+        raise ValueError(
+            f"coefficients: expected shape ({codebook.weights.shape[1]}, num_paths), got {c.shape}"
+        )
+    if c.shape[1] == 0:
+        return np.zeros(codebook.weights.shape[0])
+    if config.combining == "incoherent":
+        return codebook.beam_powers(c.T).sum(axis=0)
+    if config.subcarriers > 1:
+        h = wideband_channel(c, delay_s, config.bandwidth_hz, config.subcarriers)
+    else:
+        h = c.sum(axis=1)[None]
+    return codebook.beam_powers(h).mean(axis=0)

@@ -111,8 +111,10 @@ PINNED = {
     "dt_point": (0.641667, 0.613333, 0.630769, 0.769231),
     "dt_point_adapt": (0.525, 0.64, 0.569231, 0.769231),
     "dt_point_adapt_beams": (0.670833, 0.593333, 0.641026, 0.769231),
-    "dt_mesh": (0.85, 0.88, 0.861538, 0.846154),
-    "dt_mesh_frame": (0.775, 0.653333, 0.728205, 0.923077),
+    "dt_mesh": (0.858333, 0.88, 0.866667, 0.846154),
+    "dt_mesh_frame": (0.766667, 0.666667, 0.728205, 0.923077),
+    # the same paths as dt_mesh added coherently: dt_mesh's values before incoherent combining
+    "dt_mesh_coherent": (0.85, 0.88, 0.861538, 0.846154),
     "dt_mesh_adapt": (0.841667, 0.933333, 0.876923, 0.692308),
     "dt_mesh_adapt_beams": (0.866667, 0.92, 0.887179, 0.769231),
     "dt_mesh_calibrated": (0.858333, 0.88, 0.866667, 0.846154),
