@@ -65,7 +65,12 @@ def plot_profile(path: str | os.PathLike[str], curves: Mapping[str, ArrayLike], 
 
 
 def make_simulator(
-    mode: str, twin: DigitalTwin, l2: Codebook, l1: Codebook, max_depth: int = 2
+    mode: str,
+    twin: DigitalTwin,
+    l2: Codebook,
+    l1: Codebook,
+    max_depth: int = 2,
+    combining: str = "coherent",
 ) -> Callable[[], SimulationResult]:
     """A function that simulates the twin at its UE position.
 
@@ -79,6 +84,9 @@ def make_simulator(
         The L2 and L1 codebooks whose beam powers are predicted.
     max_depth : int
         Interactions per path in mesh mode.
+    combining : {"coherent", "incoherent"}
+        How mesh mode adds the paths up in a beam
+        (:attr:`meshtwin.propagation.sionna_mesh.MeshSimConfig.combining`).
 
     Returns
     -------
@@ -92,7 +100,7 @@ def make_simulator(
         return lambda: simulate_point(twin, l2.patterns, l1.patterns)
     from meshtwin.propagation.sionna_mesh import MeshSimConfig, MeshSimulator
 
-    sim = MeshSimulator(twin, l2, l1, MeshSimConfig.of(max_depth=max_depth))
+    sim = MeshSimulator(twin, l2, l1, MeshSimConfig.of(max_depth=max_depth, combining=combining))
     return sim.simulate
 
 
@@ -148,6 +156,7 @@ def simulate_saved_twin(
     mode: str = "point",
     max_depth: int = 2,
     site_file: str | None = None,
+    combining: str = "incoherent",
 ) -> SimulationRun:
     """Load a twin written by ``meshtwin build`` and simulate it at its UE position.
 
@@ -161,6 +170,10 @@ def simulate_saved_twin(
         Interactions per path in mesh mode.
     site_file : str, optional
         Site file with the codebooks; default the site the twin recorded.
+    combining : {"incoherent", "coherent"}
+        How mesh mode adds the paths up in a beam: ``"incoherent"`` (default for a
+        reconstructed twin, the expected power over the paths' unknown relative phases) or
+        ``"coherent"``.
 
     Returns
     -------
@@ -182,7 +195,7 @@ def simulate_saved_twin(
     _check_ue(twin, twin_dir)
     l2, l1 = codebooks_of_twin(twin, site_file)
     t0 = time.perf_counter()
-    result = make_simulator(mode, twin, l2, l1, max_depth)()
+    result = make_simulator(mode, twin, l2, l1, max_depth, combining)()
     elapsed = time.perf_counter() - t0
     flags = [] if result.num_paths else ["no_paths"]
     if not twin.objects:

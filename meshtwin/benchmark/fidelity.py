@@ -15,9 +15,14 @@ dataset's measured (noisy) powers. The built-in rows, top (best information) to 
                 errors, subcarriers) is the scenario's, so with the generator's own settings this
                 row reproduces ``ceiling`` (up to the ray tracer's run-to-run jitter). Needs the
                 scenario file the data were generated from.
+``true_world_incoherent``  the same true paths added incoherently (each path's own beam power
+                summed): the ceiling of a twin that knows every path but not the paths'
+                relative phases, which no reconstruction resolves (a wavelength is 5 mm)
 ``oracle``      the per-frame twin from oracle perception, simulated in mesh mode (Sionna RT),
-                ranked by its coherent beam powers |w_k^H h|^2
+                ranked by its beam powers with the paths added incoherently (the benchmark's
+                ``mesh_combining``)
 ``noisy_mild``  the same from the ``noisy`` perception at the ``mild`` preset
+``noisy_mild+all+coherent``  every completion step, the paths added coherently
 ``gps_los``     GPS-LoS, a reference that needs no twin
 ==============  =================================================================================
 
@@ -152,6 +157,8 @@ class FidelityContext:
         Per row: ``fallbacks`` counts and ``seconds``; rows add their own keys with :meth:`count`.
     notes : dict of int -> dict
         Extra per-sample fields (dataset row -> {key: value}) copied into ``samples``.
+    cache : dict
+        What rows share (e.g. ``"true_world"``: the re-traced samples by dataset row).
     current : str
         Name of the row being evaluated.
     """
@@ -164,6 +171,7 @@ class FidelityContext:
     log: Callable[[str], None] = print
     diagnostics: dict = dataclasses.field(default_factory=dict)
     notes: dict = dataclasses.field(default_factory=dict)
+    cache: dict = dataclasses.field(default_factory=dict)
     current: str = ""
 
     def count(self, key: str) -> None:
@@ -171,14 +179,17 @@ class FidelityContext:
         fb = self.diagnostics.setdefault(self.current, {}).setdefault("fallbacks", {})
         fb[key] = fb.get(key, 0) + 1
 
-    def mesh_sim_config(self):
+    def mesh_sim_config(self, combining: str | None = None):
         """The mesh-mode solver settings (the benchmark's :func:`~meshtwin.benchmark.twins.
-        mesh_sim_config` with this run's depth and rays)."""
+        mesh_sim_config` with this run's depth and rays; ``combining`` replaces the benchmark's
+        default ``mesh_combining``)."""
         from meshtwin.benchmark.protocol import BenchmarkConfig
         from meshtwin.benchmark.twins import mesh_sim_config
 
         s = self.settings
         extra = {} if s.subcarriers is None else {"mesh_subcarriers": int(s.subcarriers)}
+        if combining is not None:
+            extra["mesh_combining"] = combining
         cfg = BenchmarkConfig(
             scenarios=(),
             mesh_max_depth=s.max_depth,
@@ -323,14 +334,24 @@ def true_world_scenario(ctx: FidelityContext):
     return dataclasses.replace(ctx.scenario, radio=radio)
 
 
-def true_world_powers(ctx: FidelityContext, rows: NDArray) -> NDArray:
+def true_world_powers(ctx: FidelityContext, rows: NDArray, combining: str = "coherent") -> NDArray:
     """Noise-free beam powers of the generator's true scene re-traced with the mesh mode's
     solver settings (:func:`true_world_scenario`) and the generator's per-sample ray seeds.
+
+    The re-traced samples are kept in ``ctx.cache`` so that both combinings trace once.
+
+    Parameters
+    ----------
+    combining : {"coherent", "incoherent"}
+        ``"coherent"``: the generator's own noise-free powers; ``"incoherent"``: the sum over the
+        true paths of each path's own beam power through the scenario's L2 codebook (linear, in
+        the generator's coefficient units; only the ranking is used).
 
     Returns
     -------
     ndarray, shape (len(rows), 64)
-        |w_k^H sqrt(P_tx) g h|^2 [mW] (``noiseless_powers_mw`` of the re-traced sample).
+        |w_k^H sqrt(P_tx) g h|^2 [mW] (``noiseless_powers_mw`` of the re-traced sample), or the
+        incoherent sum.
 
     Raises
     ------
@@ -338,20 +359,29 @@ def true_world_powers(ctx: FidelityContext, rows: NDArray) -> NDArray:
         The re-traced UE position or objects differ from the sidecar's (the scenario is not the
         data's).
     """
+    from meshtwin.propagation.sionna_mesh import MeshSimConfig, beam_powers_of_paths
     from meshtwin.synth.generate import simulate_sample
 
     scenario = true_world_scenario(ctx)
+    cache = ctx.cache.setdefault("true_world", {})
     out = []
     for r in rows:
-        side = ctx.sidecars[int(r)]
-        res = simulate_sample(scenario, int(ctx.ds.index[r]) - 1)
-        why = _world_difference(side, res)
-        if why:
-            raise FidelityError(
-                f"the scenario does not reproduce {ctx.ds.root} (sample {int(ctx.ds.index[r])}: "
-                f"{why}): give the file the data were generated from"
-            )
-        out.append(res.noiseless_powers_mw)
+        res = cache.get(int(r))
+        if res is None:
+            res = simulate_sample(scenario, int(ctx.ds.index[r]) - 1)
+            why = _world_difference(ctx.sidecars[int(r)], res)
+            if why:
+                raise FidelityError(
+                    f"the scenario does not reproduce {ctx.ds.root} (sample "
+                    f"{int(ctx.ds.index[r])}: {why}): give the file the data were generated from"
+                )
+            cache[int(r)] = res
+        if combining == "coherent":
+            out.append(res.noiseless_powers_mw)
+        else:
+            cfg = MeshSimConfig(combining=combining)
+            paths = res.paths
+            out.append(beam_powers_of_paths(ctx.ds.site.l2, paths.coefficients, paths.delay_s, cfg))
     return np.stack(out)
 
 
@@ -386,6 +416,13 @@ def _true_world(ctx: FidelityContext, rows: NDArray) -> NDArray:
     return rank_beams(true_world_powers(ctx, rows))
 
 
+@register_row("true_world_incoherent", needs_scenario=True)
+def _true_world_incoherent(ctx: FidelityContext, rows: NDArray) -> NDArray:
+    from meshtwin.metrics import rank_beams
+
+    return rank_beams(true_world_powers(ctx, rows, combining="incoherent"))
+
+
 def _meshing(**kw):
     from meshtwin.reconstruct.meshing import MeshingConfig
 
@@ -407,11 +444,13 @@ COMPLETION_STEPS = (
 )
 
 
-def _completion_row(perception: str, site: bool, fields: dict):
+def _completion_row(perception: str, site: bool, fields: dict, combining: str | None = None):
     def row(ctx: FidelityContext, rows: NDArray) -> NDArray:
         noise = ctx.settings.noise
         meshing = _meshing(**fields) if fields else None
-        return mesh_twin_rankings(ctx, rows, perception, noise, site=site, meshing=meshing)
+        return mesh_twin_rankings(
+            ctx, rows, perception, noise, site=site, meshing=meshing, combining=combining
+        )
 
     return row
 
@@ -420,6 +459,7 @@ for _suffix, _site, _fields in COMPLETION_STEPS:
     register_row(f"oracle{_suffix}")(_completion_row("oracle", _site, _fields))
 register_row("noisy_mild")(_completion_row("noisy", False, {}))
 register_row("noisy_mild+all")(_completion_row("noisy", False, _ALL))
+register_row("noisy_mild+all+coherent")(_completion_row("noisy", False, _ALL, "coherent"))
 
 
 @register_row("gps_los")

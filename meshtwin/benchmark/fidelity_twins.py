@@ -53,15 +53,17 @@ def mesh_twin_rankings(
     *,
     site: bool = False,
     meshing=None,
+    combining: str | None = None,
 ) -> NDArray:
     """Beams of each row's twin ranked by its mesh-mode beam powers (point-mode fallback).
 
     ``site``: build the twin on a site twin of earlier frames; ``meshing``: a
-    :class:`~meshtwin.reconstruct.meshing.MeshingConfig` (completion steps)."""
+    :class:`~meshtwin.reconstruct.meshing.MeshingConfig` (completion steps); ``combining``: how
+    the paths add up (default the benchmark's ``mesh_combining``)."""
     from meshtwin.benchmark.twins import mesh_ranks
 
     l2, l1 = ctx.ds.site.l2, ctx.ds.site.l1
-    sim_cfg = ctx.mesh_sim_config()
+    sim_cfg = ctx.mesh_sim_config(combining)
     make = _site_frame_twin if site else _frame_twin
     flags = {"ue_inside_mesh": 0, "no_paths": 0}
     out = []

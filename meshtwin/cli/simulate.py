@@ -42,6 +42,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
             simulator_options(),
         ],
     )
+    p.add_argument(
+        "--combining",
+        choices=["incoherent", "coherent"],
+        default="incoherent",
+        help="mesh mode: how the paths add up in a beam. incoherent (default): the sum of each "
+        "path's own beam power, the expected power when the paths' relative phases are unknown, "
+        "as in a reconstructed twin whose geometry is off by far more than the 5 mm wavelength; "
+        "coherent: |w^H h|^2 of the summed channel, for an exactly known geometry",
+    )
     p.add_argument("twin", metavar="TWIN_DIR", help="folder written by meshtwin build")
     p.set_defaults(func=run)
     return p
@@ -53,7 +62,11 @@ def run(args: argparse.Namespace) -> int:
 
     check_out(args.out, "simulate", force=args.force)
     sim = simulate_saved_twin(
-        args.twin, mode=args.mode, max_depth=args.max_depth, site_file=args.site
+        args.twin,
+        mode=args.mode,
+        max_depth=args.max_depth,
+        site_file=args.site,
+        combining=args.combining,
     )
     d = write_simulation(sim, args.out)
     print(

@@ -66,9 +66,10 @@ def test_the_json_has_the_documented_shape(ladder, capsys):
     assert set(record) >= {"rows", "samples", "settings"}
     names = [r["name"] for r in record["rows"]]
     assert names == [n for n in row_names() if n in names]  # ladder order
-    expected = ["ceiling", "true_world", "oracle", "oracle+site", "oracle+amodal"]
-    expected += ["oracle+amodal+ue_body", "oracle+site+amodal+ue_body", "oracle+ue_image"]
-    expected += ["oracle+amodal+ue_body+ue_image", "noisy_mild", "noisy_mild+all", "gps_los"]
+    expected = ["ceiling", "true_world", "true_world_incoherent", "oracle", "oracle+site"]
+    expected += ["oracle+amodal", "oracle+amodal+ue_body", "oracle+site+amodal+ue_body"]
+    expected += ["oracle+ue_image", "oracle+amodal+ue_body+ue_image", "noisy_mild"]
+    expected += ["noisy_mild+all", "noisy_mild+all+coherent", "gps_los"]
     assert names == expected
     keys = {"name", "n", "dba", "top1", "p50_top1_db", "p95_top1_db", "dba_by_condition"}
     for r in record["rows"]:
@@ -121,6 +122,15 @@ def test_true_world_with_the_generators_settings_reproduces_the_ground_truth(
     err = np.abs(powers - truth).max(axis=1) / truth.max(axis=1)
     assert np.all(err <= TRUE_WORLD_RTOL), err
     assert np.array_equal(np.argmax(powers, axis=1), np.argmax(truth, axis=1))
+    # the incoherent true world: the same re-traced paths (traced once), each path's own beam
+    # power |w_k^H c_p|^2 summed, recomputed here from the codebook weights
+    incoherent = true_world_powers(ctx, ctx.rows, combining="incoherent")
+    assert sorted(ctx.cache["true_world"]) == sorted(int(r) for r in ctx.rows)
+    w = tiny_ds.site.l2.weights
+    for i, r in enumerate(ctx.rows):
+        c = ctx.cache["true_world"][int(r)].paths.coefficients
+        want = (np.abs(w.conj() @ c) ** 2).sum(axis=1)
+        np.testing.assert_allclose(incoherent[i], want, rtol=1e-9)
     # and the ladder row (another re-trace) ranks the beams like the ceiling row
     record = json.loads((ladder / "fidelity.json").read_text())
     by = {r["name"]: r for r in record["rows"]}

@@ -26,6 +26,32 @@ def test_simulate_both_modes(tiny_dataset, tmp_path, capsys):
     assert "not a saved twin" in capsys.readouterr().err
 
 
+def test_simulate_combining(tiny_dataset, tmp_path):
+    # mesh mode adds the paths up per path by default, or coherently with --combining coherent;
+    # each equals the Python API's MeshSimulator in that mode, on the same traced paths
+    from meshtwin.propagation.sionna_mesh import MeshSimConfig, MeshSimulator
+    from meshtwin.twin import DigitalTwin
+    from meshtwin.workflows import codebooks_of_twin
+
+    twin_dir = tmp_path / "twin"
+    assert main(["build", str(tiny_dataset), "--index", "1", "--out", str(twin_dir)]) == 0
+    twin = DigitalTwin.load(twin_dir)
+    l2, l1 = codebooks_of_twin(twin, None)
+    for combining, extra in (("incoherent", []), ("coherent", ["--combining", "coherent"])):
+        out = tmp_path / combining
+        argv = ["simulate", str(twin_dir), "--mode", "mesh", "--max-depth", "1", "--out", str(out)]
+        assert main(argv + extra) == 0
+        d = json.loads((out / "result.json").read_text())
+        cfg = MeshSimConfig.of(max_depth=1, combining=combining)
+        want = MeshSimulator(twin, l2, l1, cfg).simulate()
+        assert len(d["paths"]) == want.num_paths >= 2
+        np.testing.assert_allclose(d["l2_powers"], want.l2_powers, rtol=1e-9)
+        np.testing.assert_allclose(d["l1_powers"], want.l1_powers, rtol=1e-9)
+    inc = json.loads((tmp_path / "incoherent" / "result.json").read_text())["l2_powers"]
+    coh = json.loads((tmp_path / "coherent" / "result.json").read_text())["l2_powers"]
+    assert not np.allclose(inc, coh, rtol=0.01, atol=0.0)
+
+
 def test_adapt_linear_and_bad_requests(tiny_dataset, tmp_path, capsys):
     # 3 samples are too few for M: the error says so
     out = tmp_path / "ad"
