@@ -198,6 +198,10 @@ DBA_MAX_K: int = 3
 #: Beam-distance normalisation Delta of the DBA score [beams]. [DS6G]
 DBA_DELTA: int = 5
 
+#: Random phase draws per sample of the hedged ranking (:mod:`meshtwin.beams.decision`): the
+#: chance that a beam is the best is estimated to about +-3 points (binomial, p = 0.5).
+PHASE_DRAWS: int = 256
+
 # --- Geodesy ------------------------------------------------------------------------------------
 
 #: WGS-84 semi-major axis [m]. [NIMA]

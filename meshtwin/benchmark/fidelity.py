@@ -23,6 +23,8 @@ dataset's measured (noisy) powers. The built-in rows, top (best information) to 
                 ``mesh_combining``)
 ``noisy_mild``  the same from the ``noisy`` perception at the ``mild`` preset
 ``noisy_mild+all+coherent``  every completion step, the paths added coherently
+``noisy_mild+all+hedged``  every completion step, the top 3 chosen for the expected DBA over
+                random path phases (:mod:`meshtwin.beams.decision`)
 ``gps_los``     GPS-LoS, a reference that needs no twin
 ==============  =================================================================================
 
@@ -444,12 +446,25 @@ COMPLETION_STEPS = (
 )
 
 
-def _completion_row(perception: str, site: bool, fields: dict, combining: str | None = None):
+def _completion_row(
+    perception: str,
+    site: bool,
+    fields: dict,
+    combining: str | None = None,
+    ranking: str | None = None,
+):
     def row(ctx: FidelityContext, rows: NDArray) -> NDArray:
         noise = ctx.settings.noise
         meshing = _meshing(**fields) if fields else None
         return mesh_twin_rankings(
-            ctx, rows, perception, noise, site=site, meshing=meshing, combining=combining
+            ctx,
+            rows,
+            perception,
+            noise,
+            site=site,
+            meshing=meshing,
+            combining=combining,
+            ranking=ranking,
         )
 
     return row
@@ -460,6 +475,7 @@ for _suffix, _site, _fields in COMPLETION_STEPS:
 register_row("noisy_mild")(_completion_row("noisy", False, {}))
 register_row("noisy_mild+all")(_completion_row("noisy", False, _ALL))
 register_row("noisy_mild+all+coherent")(_completion_row("noisy", False, _ALL, "coherent"))
+register_row("noisy_mild+all+hedged")(_completion_row("noisy", False, _ALL, ranking="hedged"))
 
 
 @register_row("gps_los")

@@ -54,12 +54,14 @@ def mesh_twin_rankings(
     site: bool = False,
     meshing=None,
     combining: str | None = None,
+    ranking: str | None = None,
 ) -> NDArray:
     """Beams of each row's twin ranked by its mesh-mode beam powers (point-mode fallback).
 
     ``site``: build the twin on a site twin of earlier frames; ``meshing``: a
     :class:`~meshtwin.reconstruct.meshing.MeshingConfig` (completion steps); ``combining``: how
-    the paths add up (default the benchmark's ``mesh_combining``)."""
+    the paths add up (default the benchmark's ``mesh_combining``); ``ranking``: one of
+    :data:`~meshtwin.benchmark.twins.ALTERNATIVE_RANKINGS` instead of the beam powers' order."""
     from meshtwin.benchmark.twins import mesh_ranks
 
     l2, l1 = ctx.ds.site.l2, ctx.ds.site.l1
@@ -70,7 +72,9 @@ def mesh_twin_rankings(
     for r in rows:
         twin = make(ctx, int(r), perception, noise, meshing)
         ctx.notes.setdefault(int(r), {})[f"{ctx.current}_ue_seen"] = bool(twin.ue_seen)
-        out.append(mesh_ranks(twin, l2, l1, sim_cfg, None, flags)[1])
+        alt = {} if ranking is None else {ranking: None}
+        rank = mesh_ranks(twin, l2, l1, sim_cfg, None, flags, alt)[1]
+        out.append(rank if ranking is None else alt[ranking][0])
     for key, n in flags.items():
         for _ in range(n):
             ctx.count(key)

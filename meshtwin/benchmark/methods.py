@@ -25,6 +25,8 @@ Registration order is table order. The built-in methods:
                               added (``BenchmarkConfig.mesh_completion``, ``mesh_ue_body``)
 ``dt_mesh_frame``             the ablation: the per-frame twin of visible surfaces only
 ``dt_mesh_coherent``          the ablation: ``dt_mesh``'s paths added coherently
+``dt_mesh_hedged``            ``dt_mesh``'s paths, the top 3 chosen for the expected DBA over
+                              random path phases (covers a fading line of sight)
 ``dt_mesh_adapt``             the mesh twin's profile with M, Eq. 2
 ``dt_mesh_adapt_beams``       ... with M fitted to the measured beam powers (ours)
 ``dt_mesh_calibrated``        the mesh twin with per-class materials and gains fitted
@@ -422,6 +424,20 @@ def _dt_mesh_coherent(ctx: MethodContext, seed: int) -> Prediction:
     """The ablation: ``dt_mesh``'s paths added coherently, as an exactly known geometry would."""
     twins = ctx.require_twins()
     return Prediction(_stacked(twins.coherent_l2_rank, twins.coherent_l1_rank, ctx.data.test_keys))
+
+
+@register(
+    "dt_mesh_hedged",
+    label="DT-mesh-hedged (top 3 for the expected DBA, ours)",
+    trained_on="nothing",
+    stochastic=False,
+    twin="mesh",
+)
+def _dt_mesh_hedged(ctx: MethodContext, seed: int) -> Prediction:
+    """``dt_mesh``'s paths with random phases; the L2 top 3 maximise the expected DBA, the L1
+    beams are ranked by their chance of being the best (:mod:`meshtwin.beams.decision`)."""
+    twins = ctx.require_twins()
+    return Prediction(_stacked(twins.hedged_l2_rank, twins.hedged_l1_rank, ctx.data.test_keys))
 
 
 register(

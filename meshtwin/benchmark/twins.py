@@ -41,13 +41,17 @@ class TwinPredictions:
     mesh_profiles : dict of SampleKey -> ndarray, shape (180,)
         Mesh-mode profiles (point-mode profile where the mesh mode fell back).
     mesh_l2_rank, mesh_l1_rank : dict of SampleKey -> ndarray of int, shape (64,), (6,)
-        Beams ranked by the mesh mode's coherent beam powers, best first.
+        Beams ranked by the mesh mode's beam powers (``BenchmarkConfig.mesh_combining``), best
+        first.
     frame_l2_rank, frame_l1_rank : dict of SampleKey -> ndarray of int, shape (64,), (6,)
         The same ranks of the per-frame, visible-surface twin (the ``dt_mesh_frame`` ablation);
         empty when it was not run.
     coherent_l2_rank, coherent_l1_rank : dict of SampleKey -> ndarray of int, shape (64,), (6,)
         The mesh rows' twin's beams ranked by coherently added paths (the ``dt_mesh_coherent``
         ablation; the same paths as ``mesh_l2_rank``, recombined); empty without the mesh mode.
+    hedged_l2_rank, hedged_l1_rank : dict of SampleKey -> ndarray of int, shape (64,), (6,)
+        The same paths' beams ranked for the expected DBA (L2) and by the chance of being the
+        best (L1) over random path phases (``dt_mesh_hedged``, :mod:`meshtwin.beams.decision`).
     fallbacks : dict of str -> int
         ``ue_inside_mesh`` and ``no_paths`` counts.
     seconds : dict of str -> float
@@ -66,6 +70,8 @@ class TwinPredictions:
     frame_l1_rank: dict = dataclasses.field(default_factory=dict)
     coherent_l2_rank: dict = dataclasses.field(default_factory=dict)
     coherent_l1_rank: dict = dataclasses.field(default_factory=dict)
+    hedged_l2_rank: dict = dataclasses.field(default_factory=dict)
+    hedged_l1_rank: dict = dataclasses.field(default_factory=dict)
 
     def seconds_per_twin(self, mode: str) -> float | None:
         """Twin building plus ``mode``'s simulation [s] per twin (None if ``mode`` never ran);
@@ -98,18 +104,45 @@ def _ranks_of_profile(profile: NDArray, l2, l1) -> tuple[NDArray, NDArray]:
     )
 
 
-def mesh_ranks(twin, l2, l1, sim_cfg, point_profile, flags: dict, coherent: list | None = None):
+#: The alternative rankings :func:`mesh_ranks` can add from the same traced paths.
+ALTERNATIVE_RANKINGS = ("coherent", "hedged")
+
+
+def alternative_ranks(kind: str, l2, l1, sim_cfg, res) -> tuple[NDArray, NDArray]:
+    """(L2, L1) ranks of a mesh-mode result's paths: ``"coherent"``, added coherently;
+    ``"hedged"``, for the expected DBA (L2) and by the chance of being best (L1) over random path
+    phases (:mod:`meshtwin.beams.decision`)."""
+    from meshtwin.beams.decision import (
+        best_probability_ranking,
+        expected_dba_ranking,
+        path_beam_responses,
+        random_phase_powers,
+    )
+    from meshtwin.propagation.sionna_mesh import beam_powers_of_paths
+
+    c = res.path_coefficients
+    if kind == "coherent":
+        cfg = dataclasses.replace(sim_cfg, combining="coherent")
+        return tuple(
+            np.argsort(-beam_powers_of_paths(cb, c, res.path_delay_s, cfg), kind="stable")
+            for cb in (l2, l1)
+        )
+    if kind == "hedged":
+        draws2 = random_phase_powers(path_beam_responses(l2.weights, c))
+        draws1 = random_phase_powers(path_beam_responses(l1.weights, c))
+        return expected_dba_ranking(draws2), best_probability_ranking(draws1)
+    raise ValueError(f"alternative ranking {kind!r}: expected one of {ALTERNATIVE_RANKINGS}")
+
+
+def mesh_ranks(twin, l2, l1, sim_cfg, point_profile, flags: dict, alternatives: dict | None = None):
     """(profile, L2 ranks, L1 ranks) of a twin in mesh mode, with the documented fallback to the
     point-mode profile where the mesh mode cannot run or finds no path (counted in ``flags``:
     ``ue_inside_mesh``, ``no_paths``). ``point_profile`` (180,), or None to simulate it only when
-    the fallback needs it. A list given as ``coherent`` receives the (L2, L1) ranks of the same
-    paths added coherently (the fallback's ranks where it applies)."""
+    the fallback needs it. Each key of a dict given as ``alternatives`` (of
+    :data:`ALTERNATIVE_RANKINGS`) receives the (L2, L1) ranks of :func:`alternative_ranks` from
+    the same paths (the fallback's ranks where it applies)."""
     from meshtwin.propagation.point_reflector import simulate_point
-    from meshtwin.propagation.sionna_mesh import (
-        MeshSimulator,
-        UEInsideMeshError,
-        beam_powers_of_paths,
-    )
+    from meshtwin.propagation.sionna_mesh import MeshSimulator, UEInsideMeshError
 
     try:
         res = MeshSimulator(twin, l2, l1, sim_cfg).simulate()
@@ -121,14 +154,11 @@ def mesh_ranks(twin, l2, l1, sim_cfg, point_profile, flags: dict, coherent: list
         if point_profile is None:
             point_profile = simulate_point(twin, l2.patterns, l1.patterns).profile
         ranks = _ranks_of_profile(point_profile, l2, l1)
-        if coherent is not None:
-            coherent.extend(ranks)
+        for kind in alternatives or {}:
+            alternatives[kind] = ranks
         return (point_profile, *ranks)
-    if coherent is not None:
-        cfg = dataclasses.replace(sim_cfg, combining="coherent")
-        for cb in (l2, l1):
-            powers = beam_powers_of_paths(cb, res.path_coefficients, res.path_delay_s, cfg)
-            coherent.append(np.argsort(-powers, kind="stable"))
+    for kind in alternatives or {}:
+        alternatives[kind] = alternative_ranks(kind, l2, l1, sim_cfg, res)
     return (
         res.profile,
         np.argsort(-res.l2_powers, kind="stable"),
@@ -192,6 +222,8 @@ class TwinTaskResult:
     seconds: dict
     coherent_l2_rank: NDArray | None = None
     coherent_l1_rank: NDArray | None = None
+    hedged_l2_rank: NDArray | None = None
+    hedged_l1_rank: NDArray | None = None
 
 
 def twin_task(row: int, ds, settings: TwinTaskSettings) -> TwinTaskResult:
@@ -215,9 +247,9 @@ def twin_task(row: int, ds, settings: TwinTaskSettings) -> TwinTaskResult:
     tc = time.perf_counter()
     seconds["twin"], seconds["point"] = tb - ta, tc - tb
     mesh = rank2 = rank1 = frame2 = frame1 = None
-    coherent: list = []
+    alt = dict.fromkeys(ALTERNATIVE_RANKINGS, (None, None))
     if st.use_mesh:
-        mesh, rank2, rank1 = mesh_ranks(twin, st.l2, st.l1, st.sim_cfg, point, flags, coherent)
+        mesh, rank2, rank1 = mesh_ranks(twin, st.l2, st.l1, st.sim_cfg, point, flags, alt)
         td = time.perf_counter()
         seconds["mesh"] = td - tc
         if st.frame:
@@ -227,7 +259,17 @@ def twin_task(row: int, ds, settings: TwinTaskSettings) -> TwinTaskResult:
                 _, frame2, frame1 = mesh_ranks(frame_twin, st.l2, st.l1, st.sim_cfg, point, flags)
             seconds["mesh_frame"] = time.perf_counter() - td
     return TwinTaskResult(
-        twin, point, mesh, rank2, rank1, frame2, frame1, flags, seconds, *(coherent or (None, None))
+        twin,
+        point,
+        mesh,
+        rank2,
+        rank1,
+        frame2,
+        frame1,
+        flags,
+        seconds,
+        *alt["coherent"],
+        *alt["hedged"],
     )
 
 
@@ -279,7 +321,7 @@ def simulate_twins(
         l1=data.l1,
     )
     twins, point, mesh, rank2, rank1 = {}, {}, {}, {}, {}
-    frame2, frame1, coherent2, coherent1 = {}, {}, {}, {}
+    frame2, frame1, coherent2, coherent1, hedged2, hedged1 = {}, {}, {}, {}, {}, {}
     flags = {"ue_inside_mesh": 0, "no_paths": 0}
     seconds = {"twin": 0.0, "point": 0.0, "mesh": 0.0, "mesh_frame": 0.0}
     for s in data.scenarios:
@@ -302,6 +344,7 @@ def simulate_twins(
                     res.mesh_l1_rank,
                 )
                 coherent2[key], coherent1[key] = res.coherent_l2_rank, res.coherent_l1_rank
+                hedged2[key], hedged1[key] = res.hedged_l2_rank, res.hedged_l1_rank
             if frame:
                 frame2[key], frame1[key] = res.frame_l2_rank, res.frame_l1_rank
     log(
@@ -310,5 +353,17 @@ def simulate_twins(
         + (f" (fallbacks: {flags})" if any(flags.values()) else "")
     )
     return TwinPredictions(
-        twins, point, mesh, rank2, rank1, flags, seconds, frame2, frame1, coherent2, coherent1
+        twins,
+        point,
+        mesh,
+        rank2,
+        rank1,
+        flags,
+        seconds,
+        frame2,
+        frame1,
+        coherent2,
+        coherent1,
+        hedged2,
+        hedged1,
     )

@@ -34,6 +34,7 @@ if TYPE_CHECKING:
 __all__ = [
     "REFLECTOR_CLASS",
     "UE_MATCH_RADIUS_M",
+    "UE_RAY_GATE_M",
     "build_twin",
     "identify_ue",
     "object_points",
@@ -63,6 +64,13 @@ UE_EXTENT_PERCENTILE = 1.0
 
 #: The UE is the object with a point within this horizontal distance of the GPS fix [m].
 UE_MATCH_RADIUS_M = 3.0
+
+#: A candidate is the UE only if the camera ray through the middle of its image extent passes
+#: within this horizontal distance of the GPS fix [m]: the UE's antenna is on its car's roof, so
+#: the ray misses the fix by the GPS error's cross-ray part alone (the default scenarios' fixes
+#: are off by 0.5-1.2 m, one sigma per axis), while a car ahead of or behind the UE in its own lane,
+#: whose end comes within :data:`UE_MATCH_RADIUS_M` of the fix, has its middle 5-7 m away.
+UE_RAY_GATE_M = 2.5
 
 #: A candidate whose points near the fix are this much closer to the camera than the fix is an
 #: occluder in front of the UE, not the UE [m] (a car's visible surfaces lie within about 2 m of
@@ -149,7 +157,10 @@ def ue_on_camera_ray(points_m: NDArray, fix_m: NDArray, eye_m: NDArray) -> NDArr
 
 
 def identify_ue(
-    points: dict[int, NDArray], ue_xyz_m: NDArray, eye_m: NDArray | None = None
+    points: dict[int, NDArray],
+    ue_xyz_m: NDArray,
+    eye_m: NDArray | None = None,
+    ray_gate_m: float | None = None,
 ) -> tuple[int | None, float]:
     """The object closest to the GPS fix: smallest horizontal distance from any of its points.
 
@@ -163,28 +174,54 @@ def identify_ue(
         Camera centre. When given, a candidate whose points near the fix are more than
         :data:`UE_OCCLUSION_M` closer to the camera than the fix is taken as an occluder in
         front of a hidden UE and rejected.
+    ray_gate_m : float, optional
+        With ``eye_m``: reject a candidate whose middle camera ray (:func:`ue_on_camera_ray`)
+        passes farther than this from the fix horizontally [m] (e.g. :data:`UE_RAY_GATE_M`),
+        and take the next closest one.
 
     Returns
     -------
     (instance id or None, distance [m])
         None when no (unoccluding) object lies within :data:`UE_MATCH_RADIUS_M`.
+
+    Examples
+    --------
+    The fix is 2 m from the end of the car ahead of the UE and 0.4 m from the UE's own side; a
+    car seen from the camera at the origin:
+
+    >>> ahead = np.array([[14.0, 3.0, 1.0], [14.0, 7.4, 1.0]])
+    >>> own = np.array([[14.0, -2.0, 1.0], [14.0, 1.6, 1.0]])
+    >>> fix = np.array([15.0, 0.0, 1.6])
+    >>> identify_ue({1: ahead}, fix + [0, 1.0, 0], np.zeros(3))[0]
+    1
+    >>> identify_ue({1: ahead}, fix + [0, 1.0, 0], np.zeros(3), ray_gate_m=2.5)[0] is None
+    True
+    >>> identify_ue({1: ahead, 2: own}, fix, np.zeros(3), ray_gate_m=2.5)[0]
+    2
     """
     fix = np.asarray(ue_xyz_m, dtype=np.float64)
-    best, best_d = None, np.inf
+    found = []
     for k, p in points.items():
         if len(p) == 0:
             continue
         dist = np.linalg.norm(p[:, :2] - fix[:2], axis=1)
         d = float(dist.min())
-        if d > UE_MATCH_RADIUS_M or d >= best_d:
+        if d > UE_MATCH_RADIUS_M:
             continue
         if eye_m is not None and fix.size == 3:
             near = p[dist <= UE_MATCH_RADIUS_M]
             in_front = np.linalg.norm(fix - eye_m) - np.median(np.linalg.norm(near - eye_m, axis=1))
             if in_front > UE_OCCLUSION_M:
                 continue
-        best, best_d = k, d
-    return best, best_d
+            if ray_gate_m is not None:
+                on_ray = ue_on_camera_ray(p, fix, eye_m)
+                if np.linalg.norm(on_ray[:2] - fix[:2]) > ray_gate_m:
+                    continue
+        found.append((d, k))
+    if not found:
+        return None, np.inf
+    d, k = min(found)
+    return k, d
 
 
 def build_twin(
@@ -318,11 +355,12 @@ def _car_like(points: dict[int, NDArray], perception: PerceptionResult) -> dict[
 def _locate_ue(
     points: dict[int, NDArray], ue_xyz: NDArray, camera: Camera, notes: list[str]
 ) -> tuple[int | None, float]:
-    """:func:`identify_ue` within the camera's view; appends to ``notes`` when the UE is not seen.
+    """:func:`identify_ue` (with the ray gate :data:`UE_RAY_GATE_M`) within the camera's view;
+    appends to ``notes`` when the UE is not seen.
 
     Returns (instance id or None, match distance [m]).
     """
-    ue_id, ue_dist = identify_ue(points, ue_xyz, camera.pose.position_m)
+    ue_id, ue_dist = identify_ue(points, ue_xyz, camera.pose.position_m, UE_RAY_GATE_M)
     uv, front = camera.project(ue_xyz[None])
     in_view = bool(front[0] and in_image(uv, camera.intrinsics)[0])
     if not in_view:

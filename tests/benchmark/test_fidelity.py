@@ -69,7 +69,7 @@ def test_the_json_has_the_documented_shape(ladder, capsys):
     expected = ["ceiling", "true_world", "true_world_incoherent", "oracle", "oracle+site"]
     expected += ["oracle+amodal", "oracle+amodal+ue_body", "oracle+site+amodal+ue_body"]
     expected += ["oracle+ue_image", "oracle+amodal+ue_body+ue_image", "noisy_mild"]
-    expected += ["noisy_mild+all", "noisy_mild+all+coherent", "gps_los"]
+    expected += ["noisy_mild+all", "noisy_mild+all+coherent", "noisy_mild+all+hedged", "gps_los"]
     assert names == expected
     keys = {"name", "n", "dba", "top1", "p50_top1_db", "p95_top1_db", "dba_by_condition"}
     for r in record["rows"]:

@@ -11,7 +11,7 @@ from meshtwin.constants import REFLECTANCE_BY_CLASS
 from meshtwin.data.site import Site
 from meshtwin.gps import enu_to_latlon
 from meshtwin.perception.base import Instance, PerceptionResult
-from meshtwin.reconstruct.build import build_twin, identify_ue, point_reflector
+from meshtwin.reconstruct.build import UE_RAY_GATE_M, build_twin, identify_ue, point_reflector
 from meshtwin.reconstruct.meshing import MeshingConfig
 from meshtwin.twin import TwinWarning
 
@@ -147,6 +147,14 @@ def test_ue_identification_and_gps_outside_the_view(make_twin):
     assert identify_ue(pts, fix + 2.9 * ahead, None)[0] == 1
     pts_far = {1: pts[1] - 4.0 * ahead}  # move the patch 4 m towards the camera
     assert identify_ue(pts_far, fix - 1.0 * ahead, eye)[0] is None
+    # the ray gate: a fix 2.9 m beside the patch across the camera ray is within the match
+    # radius but the patch's middle ray misses it by 2.9 m (> UE_RAY_GATE_M): not the UE; the same
+    # offset along the ray passes (the ray meets the fix's range there)
+    across = np.array([-ahead[1], ahead[0], 0.0])
+    assert identify_ue(pts, fix + 2.9 * across, eye)[0] == 1
+    assert identify_ue(pts, fix + 2.9 * across, eye, ray_gate_m=UE_RAY_GATE_M)[0] is None
+    assert identify_ue(pts, fix + 2.0 * ahead, eye, ray_gate_m=UE_RAY_GATE_M)[0] == 1
+    # (passing over a nearer candidate that fails the gate for the next one: the doctest)
     behind = enu_to_latlon(np.array([0.0, -15.0]), *site.bs_latlon_deg)  # south of the camera
     twin, msg = _build_with_warnings(
         make_twin, perception=per, site=site, ue_latlon_deg=[behind[0], behind[1]]
