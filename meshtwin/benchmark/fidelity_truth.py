@@ -61,6 +61,7 @@ def true_world_powers(ctx, rows: NDArray, combining: str = "coherent") -> NDArra
     from meshtwin.synth.generate import simulate_sample
 
     scenario = true_world_scenario(ctx)
+    cfg = MeshSimConfig(combining=combining)
     cache = ctx.cache.setdefault("true_world", {})
     out = []
     for r in rows:
@@ -77,7 +78,6 @@ def true_world_powers(ctx, rows: NDArray, combining: str = "coherent") -> NDArra
         if combining == "coherent":
             out.append(res.noiseless_powers_mw)
         else:
-            cfg = MeshSimConfig(combining=combining)
             paths = res.paths
             out.append(beam_powers_of_paths(ctx.ds.site.l2, paths.coefficients, paths.delay_s, cfg))
     return np.stack(out)

@@ -394,6 +394,17 @@ register(
 )(lambda ctx, seed: _fit_map(ctx, "point", "beams", seed))
 
 
+def _alternative(kind: str):
+    """``predict`` of a row ranked by one of the twin stage's alternative rankings of the mesh
+    rows' paths (:data:`~meshtwin.benchmark.twins.ALTERNATIVE_RANKINGS`)."""
+
+    def predict(ctx: MethodContext, seed: int) -> Prediction:
+        l2_rank, l1_rank = ctx.require_twins().alternatives[kind]
+        return Prediction(_stacked(l2_rank, l1_rank, ctx.data.test_keys))
+
+    return predict
+
+
 @register("dt_mesh", label="DT-mesh", trained_on="nothing", stochastic=False, twin="mesh")
 def _dt_mesh(ctx: MethodContext, seed: int) -> Prediction:
     twins = ctx.require_twins()
@@ -413,33 +424,23 @@ def _dt_mesh_frame(ctx: MethodContext, seed: int) -> Prediction:
     return Prediction(_stacked(twins.frame_l2_rank, twins.frame_l1_rank, ctx.data.test_keys))
 
 
-@register(
+# The ablation: dt_mesh's paths added coherently, as an exactly known geometry would.
+register(
     "dt_mesh_coherent",
     label="DT-mesh-coherent (paths added coherently)",
     trained_on="nothing",
     stochastic=False,
     twin="mesh",
-)
-def _dt_mesh_coherent(ctx: MethodContext, seed: int) -> Prediction:
-    """The ablation: ``dt_mesh``'s paths added coherently, as an exactly known geometry would."""
-    twins = ctx.require_twins()
-    return Prediction(_stacked(twins.coherent_l2_rank, twins.coherent_l1_rank, ctx.data.test_keys))
-
-
-@register(
+)(_alternative("coherent"))
+# dt_mesh's paths with random phases; the L2 top 3 maximise the expected DBA, the L1 beams are
+# ranked by their chance of being the best (meshtwin.beams.decision).
+register(
     "dt_mesh_hedged",
     label="DT-mesh-hedged (top 3 for the expected DBA, ours)",
     trained_on="nothing",
     stochastic=False,
     twin="mesh",
-)
-def _dt_mesh_hedged(ctx: MethodContext, seed: int) -> Prediction:
-    """``dt_mesh``'s paths with random phases; the L2 top 3 maximise the expected DBA, the L1
-    beams are ranked by their chance of being the best (:mod:`meshtwin.beams.decision`)."""
-    twins = ctx.require_twins()
-    return Prediction(_stacked(twins.hedged_l2_rank, twins.hedged_l1_rank, ctx.data.test_keys))
-
-
+)(_alternative("hedged"))
 register(
     "dt_mesh_adapt",
     label="DT-mesh-Adapt",

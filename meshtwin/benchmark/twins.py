@@ -46,12 +46,11 @@ class TwinPredictions:
     frame_l2_rank, frame_l1_rank : dict of SampleKey -> ndarray of int, shape (64,), (6,)
         The same ranks of the per-frame, visible-surface twin (the ``dt_mesh_frame`` ablation);
         empty when it was not run.
-    coherent_l2_rank, coherent_l1_rank : dict of SampleKey -> ndarray of int, shape (64,), (6,)
-        The mesh rows' twin's beams ranked by coherently added paths (the ``dt_mesh_coherent``
-        ablation; the same paths as ``mesh_l2_rank``, recombined); empty without the mesh mode.
-    hedged_l2_rank, hedged_l1_rank : dict of SampleKey -> ndarray of int, shape (64,), (6,)
-        The same paths' beams ranked for the expected DBA (L2) and by the chance of being the
-        best (L1) over random path phases (``dt_mesh_hedged``, :mod:`meshtwin.beams.decision`).
+    alternatives : dict of str -> (dict, dict)
+        Per :data:`ALTERNATIVE_RANKINGS` kind, the (L2, L1) ranks by SampleKey (ndarray of int,
+        shape (64,), (6,)) of the mesh rows' twin's same paths, recombined
+        (:func:`alternative_ranks`): ``"coherent"`` (the ``dt_mesh_coherent`` ablation) and
+        ``"hedged"`` (``dt_mesh_hedged``); empty without the mesh mode.
     fallbacks : dict of str -> int
         ``ue_inside_mesh`` and ``no_paths`` counts.
     seconds : dict of str -> float
@@ -68,10 +67,7 @@ class TwinPredictions:
     seconds: dict
     frame_l2_rank: dict = dataclasses.field(default_factory=dict)
     frame_l1_rank: dict = dataclasses.field(default_factory=dict)
-    coherent_l2_rank: dict = dataclasses.field(default_factory=dict)
-    coherent_l1_rank: dict = dataclasses.field(default_factory=dict)
-    hedged_l2_rank: dict = dataclasses.field(default_factory=dict)
-    hedged_l1_rank: dict = dataclasses.field(default_factory=dict)
+    alternatives: dict = dataclasses.field(default_factory=dict)
 
     def seconds_per_twin(self, mode: str) -> float | None:
         """Twin building plus ``mode``'s simulation [s] per twin (None if ``mode`` never ran);
@@ -209,7 +205,8 @@ class TwinTaskSettings:
 @dataclasses.dataclass(frozen=True, eq=False)
 class TwinTaskResult:
     """One sample's twins and their predictions (the fields of :class:`TwinPredictions`; ranks
-    None where the mesh mode did not run); ``flags`` and ``seconds`` are this sample's."""
+    None where the mesh mode did not run, ``alternatives`` {kind: (L2, L1) ranks} empty then);
+    ``flags`` and ``seconds`` are this sample's."""
 
     twin: object
     point_profile: NDArray
@@ -220,10 +217,7 @@ class TwinTaskResult:
     frame_l1_rank: NDArray | None
     flags: dict
     seconds: dict
-    coherent_l2_rank: NDArray | None = None
-    coherent_l1_rank: NDArray | None = None
-    hedged_l2_rank: NDArray | None = None
-    hedged_l1_rank: NDArray | None = None
+    alternatives: dict = dataclasses.field(default_factory=dict)
 
 
 def twin_task(row: int, ds, settings: TwinTaskSettings) -> TwinTaskResult:
@@ -247,7 +241,7 @@ def twin_task(row: int, ds, settings: TwinTaskSettings) -> TwinTaskResult:
     tc = time.perf_counter()
     seconds["twin"], seconds["point"] = tb - ta, tc - tb
     mesh = rank2 = rank1 = frame2 = frame1 = None
-    alt = dict.fromkeys(ALTERNATIVE_RANKINGS, (None, None))
+    alt = dict.fromkeys(ALTERNATIVE_RANKINGS) if st.use_mesh else {}
     if st.use_mesh:
         mesh, rank2, rank1 = mesh_ranks(twin, st.l2, st.l1, st.sim_cfg, point, flags, alt)
         td = time.perf_counter()
@@ -258,19 +252,7 @@ def twin_task(row: int, ds, settings: TwinTaskSettings) -> TwinTaskResult:
             else:
                 _, frame2, frame1 = mesh_ranks(frame_twin, st.l2, st.l1, st.sim_cfg, point, flags)
             seconds["mesh_frame"] = time.perf_counter() - td
-    return TwinTaskResult(
-        twin,
-        point,
-        mesh,
-        rank2,
-        rank1,
-        frame2,
-        frame1,
-        flags,
-        seconds,
-        *alt["coherent"],
-        *alt["hedged"],
-    )
+    return TwinTaskResult(twin, point, mesh, rank2, rank1, frame2, frame1, flags, seconds, alt)
 
 
 def simulate_twins(
@@ -321,7 +303,8 @@ def simulate_twins(
         l1=data.l1,
     )
     twins, point, mesh, rank2, rank1 = {}, {}, {}, {}, {}
-    frame2, frame1, coherent2, coherent1, hedged2, hedged1 = {}, {}, {}, {}, {}, {}
+    frame2, frame1 = {}, {}
+    alternatives = {kind: ({}, {}) for kind in ALTERNATIVE_RANKINGS} if use_mesh else {}
     flags = {"ue_inside_mesh": 0, "no_paths": 0}
     seconds = {"twin": 0.0, "point": 0.0, "mesh": 0.0, "mesh_frame": 0.0}
     for s in data.scenarios:
@@ -343,8 +326,8 @@ def simulate_twins(
                     res.mesh_l2_rank,
                     res.mesh_l1_rank,
                 )
-                coherent2[key], coherent1[key] = res.coherent_l2_rank, res.coherent_l1_rank
-                hedged2[key], hedged1[key] = res.hedged_l2_rank, res.hedged_l1_rank
+                for kind, (by_l2, by_l1) in alternatives.items():
+                    by_l2[key], by_l1[key] = res.alternatives[kind]
             if frame:
                 frame2[key], frame1[key] = res.frame_l2_rank, res.frame_l1_rank
     log(
@@ -353,17 +336,5 @@ def simulate_twins(
         + (f" (fallbacks: {flags})" if any(flags.values()) else "")
     )
     return TwinPredictions(
-        twins,
-        point,
-        mesh,
-        rank2,
-        rank1,
-        flags,
-        seconds,
-        frame2,
-        frame1,
-        coherent2,
-        coherent1,
-        hedged2,
-        hedged1,
+        twins, point, mesh, rank2, rank1, flags, seconds, frame2, frame1, alternatives
     )
