@@ -131,6 +131,11 @@ PROFILE_TOP_K: int = 16
 #: DeepSense 6G's testbed (the transmitter rides on the vehicle's roof).
 UE_ANTENNA_HEIGHT_M: float = 1.6
 
+#: Default standard deviation of the UE's GPS fix per horizontal axis [m] when the site file does
+#: not give it: a consumer GNSS receiver in open sky (about 0.5 m per axis, 0.7 m horizontal RMS).
+#: The twin scales its UE identification gate with it (:mod:`meshtwin.reconstruct.build`).
+UE_GPS_SIGMA_M: float = 0.5
+
 #: Classes the UE's own vehicle can have: the UE rides a passenger car (the DeepSense testbed's
 #: transmitter sits on a car's roof); a van is accepted for a mislabelled car. The twin matches
 #: the GPS fix only to objects of these classes, so a bus or pole beside the fix is never taken

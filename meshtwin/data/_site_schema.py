@@ -28,6 +28,7 @@ from meshtwin.constants import (
     NUM_L1_BEAMS,
     NUM_L2_BEAMS,
     UE_ANTENNA_HEIGHT_M,
+    UE_GPS_SIGMA_M,
 )
 
 __all__: list[str] = []
@@ -211,6 +212,14 @@ _KEYS: tuple[_Key, ...] = (
         lambda v: _finite(v) and v >= 0.0,
         "a finite height >= 0 m",
         UE_ANTENNA_HEIGHT_M,
+    ),
+    _Key(
+        "ue.gps_sigma_m",
+        "ue_gps_sigma_m",
+        "number",
+        lambda v: _finite(v) and v >= 0.0,
+        "a finite standard deviation >= 0 m",
+        UE_GPS_SIGMA_M,
     ),
 )
 

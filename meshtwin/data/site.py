@@ -34,7 +34,8 @@ Schema (JSON, ``"format": "meshtwin-site/2"``)::
         "l1": {"num_beams": 6, "subarray_elements": 4},
         "patterns_file": "patterns.npz"      # optional, relative to the site file
       },
-      "ue": {"antenna_height_m": 1.6}
+      "ue": {"antenna_height_m": 1.6,        # antenna above the ground
+             "gps_sigma_m": 0.5}             # GPS error, one sigma per horizontal axis
     }
 
 Every key but ``name`` and the four ``bs`` keys is optional and defaults to
@@ -84,6 +85,7 @@ from meshtwin.constants import (
     NUM_L1_BEAMS,
     NUM_L2_BEAMS,
     UE_ANTENNA_HEIGHT_M,
+    UE_GPS_SIGMA_M,
 )
 from meshtwin.data._site_schema import (
     _KEYS,
@@ -158,6 +160,9 @@ class Site:
         patterns.
     ue_antenna_height_m : float
         UE antenna height above the ground [m].
+    ue_gps_sigma_m : float
+        Standard deviation of the UE's GPS fixes per horizontal axis [m] (the receiver's
+        accuracy; synthetic sites write their scenario's ``ue.gps_noise_m``).
     bs : BSPose
         Derived: position (0, 0, bs_height_m) [m] and heading ``bs_heading_deg``.
     camera : Camera
@@ -189,6 +194,7 @@ class Site:
     l1_subarray_elements: int = L1_SUBARRAY_ELEMENTS
     patterns_path: Path | None = None
     ue_antenna_height_m: float = UE_ANTENNA_HEIGHT_M
+    ue_gps_sigma_m: float = UE_GPS_SIGMA_M
     bs: BSPose = dataclasses.field(init=False, repr=False, compare=False)
     camera: Camera = dataclasses.field(init=False, repr=False, compare=False)
     l2: Codebook = dataclasses.field(init=False, repr=False, compare=False)

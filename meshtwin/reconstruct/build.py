@@ -34,13 +34,15 @@ if TYPE_CHECKING:
 __all__ = [
     "REFLECTOR_CLASS",
     "UE_MATCH_RADIUS_M",
-    "UE_RAY_GATE_M",
+    "UE_RAY_GATE_BASE_M",
+    "UE_RAY_GATE_SIGMAS",
     "build_twin",
     "identify_ue",
     "object_points",
     "point_reflector",
     "range_image",
     "ue_on_camera_ray",
+    "ue_ray_gate_m",
 ]
 
 #: Class whose paper reflectance (tree 0.3, car 1.0, pole 0.6) each detected class uses. The paper
@@ -66,11 +68,16 @@ UE_EXTENT_PERCENTILE = 1.0
 UE_MATCH_RADIUS_M = 3.0
 
 #: A candidate is the UE only if the camera ray through the middle of its image extent passes
-#: within this horizontal distance of the GPS fix [m]: the UE's antenna is on its car's roof, so
-#: the ray misses the fix by the GPS error's cross-ray part alone (the default scenarios' fixes
-#: are off by 0.5-1.2 m, one sigma per axis), while a car ahead of or behind the UE in its own lane,
-#: whose end comes within :data:`UE_MATCH_RADIUS_M` of the fix, has its middle 5-7 m away.
-UE_RAY_GATE_M = 2.5
+#: within :func:`ue_ray_gate_m` of the GPS fix horizontally: the UE's antenna is on its car's
+#: roof, so the ray misses the fix by the GPS error's cross-ray part plus the antenna's offset from
+#: the car's middle, while a car ahead of or behind the UE in its own lane, whose end comes within
+#: :data:`UE_MATCH_RADIUS_M` of the fix, has its middle 5-7 m away. The gate is this slack for the
+#: antenna offset and the extent's ends [m] ...
+UE_RAY_GATE_BASE_M = 1.0
+
+#: ... plus this many standard deviations of the GPS error per axis (the site's
+#: ``ue_gps_sigma_m``): 2.5 m for a 0.5 m receiver, 4.6 m for a 1.2 m one.
+UE_RAY_GATE_SIGMAS = 3.0
 
 #: A candidate whose points near the fix are this much closer to the camera than the fix is an
 #: occluder in front of the UE, not the UE [m] (a car's visible surfaces lie within about 2 m of
@@ -156,6 +163,15 @@ def ue_on_camera_ray(points_m: NDArray, fix_m: NDArray, eye_m: NDArray) -> NDArr
     return np.array([xy[0], xy[1], fix[2]])
 
 
+def ue_ray_gate_m(gps_sigma_m: float) -> float:
+    """The UE identification's ray gate [m] for GPS fixes with this error per axis [m].
+
+    >>> ue_ray_gate_m(0.5)
+    2.5
+    """
+    return UE_RAY_GATE_BASE_M + UE_RAY_GATE_SIGMAS * float(gps_sigma_m)
+
+
 def identify_ue(
     points: dict[int, NDArray],
     ue_xyz_m: NDArray,
@@ -176,7 +192,7 @@ def identify_ue(
         front of a hidden UE and rejected.
     ray_gate_m : float, optional
         With ``eye_m``: reject a candidate whose middle camera ray (:func:`ue_on_camera_ray`)
-        passes farther than this from the fix horizontally [m] (e.g. :data:`UE_RAY_GATE_M`),
+        passes farther than this from the fix horizontally [m] (e.g. :func:`ue_ray_gate_m`),
         and take the next closest one.
 
     Returns
@@ -242,7 +258,8 @@ def build_twin(
     site : meshtwin.data.site.Site
         The BS site: its ``camera`` and ``bs`` poses, its GPS fix ``bs_latlon_deg`` (the world
         frame's origin, the ground below the BS) [deg] and the UE's ``ue_antenna_height_m`` above
-        the ground [m].
+        the ground [m], whose GPS error ``ue_gps_sigma_m`` [m] sets the UE identification's
+        ray gate (:func:`ue_ray_gate_m`).
     ue_latlon_deg : array_like, shape (2,)
         UE GPS fix (latitude, longitude) [deg].
     meshing : MeshingConfig, optional
@@ -274,7 +291,8 @@ def build_twin(
     points = object_points(perception, camera)
     ue_xyz = latlon_to_enu(ue_ll[0], ue_ll[1], ref[0], ref[1])
     ue_xyz = np.array([ue_xyz[0], ue_xyz[1], float(site.ue_antenna_height_m)])
-    ue_id, ue_dist = _locate_ue(_car_like(points, perception), ue_xyz, camera, notes)
+    gate = ue_ray_gate_m(site.ue_gps_sigma_m)
+    ue_id, ue_dist = _locate_ue(_car_like(points, perception), ue_xyz, camera, gate, notes)
     if meshing.ue_from_image and ue_id is not None:
         ue_xyz = ue_on_camera_ray(points[ue_id], ue_xyz, camera.pose.position_m)
     timings["reconstruction"] = time.perf_counter() - t0
@@ -353,14 +371,18 @@ def _car_like(points: dict[int, NDArray], perception: PerceptionResult) -> dict[
 
 
 def _locate_ue(
-    points: dict[int, NDArray], ue_xyz: NDArray, camera: Camera, notes: list[str]
+    points: dict[int, NDArray],
+    ue_xyz: NDArray,
+    camera: Camera,
+    ray_gate_m: float,
+    notes: list[str],
 ) -> tuple[int | None, float]:
-    """:func:`identify_ue` (with the ray gate :data:`UE_RAY_GATE_M`) within the camera's view;
+    """:func:`identify_ue` (with the ray gate ``ray_gate_m`` [m]) within the camera's view;
     appends to ``notes`` when the UE is not seen.
 
     Returns (instance id or None, match distance [m]).
     """
-    ue_id, ue_dist = identify_ue(points, ue_xyz, camera.pose.position_m, UE_RAY_GATE_M)
+    ue_id, ue_dist = identify_ue(points, ue_xyz, camera.pose.position_m, ray_gate_m)
     uv, front = camera.project(ue_xyz[None])
     in_view = bool(front[0] and in_image(uv, camera.intrinsics)[0])
     if not in_view:

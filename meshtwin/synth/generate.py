@@ -114,6 +114,7 @@ def site_for(scenario: Scenario) -> Site:
         camera_roll_deg=bs.camera_roll_deg,
         camera_offset_bs_m=bs.camera_offset_m,
         ue_antenna_height_m=scenario.ue.antenna_height_m,
+        ue_gps_sigma_m=scenario.ue.gps_noise_m,
         l2_model=scenario.radio.codebook,
     )
 

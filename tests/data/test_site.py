@@ -46,6 +46,7 @@ def _site(**kw):
         l1_num_beams=4,
         l1_subarray_elements=2,
         ue_antenna_height_m=1.25,
+        ue_gps_sigma_m=1.2,
     )
     base.update(kw)
     return Site(**base)
@@ -85,6 +86,7 @@ def test_defaults_follow_the_constants(tmp_path):
     )
     assert site.carrier_frequency_hz == CARRIER_FREQUENCY_HZ
     assert site.ue_antenna_height_m == 1.6
+    assert site.ue_gps_sigma_m == 0.5
     assert site.patterns_path is None
     assert site.l2_model == "deepsense" and site.l2_span_deg == (-49.0, 35.0)
     np.testing.assert_array_equal(site.l2.patterns, deepsense_l2_codebook().patterns)
@@ -160,6 +162,7 @@ def test_unknown_key_is_named_with_its_path(tmp_path):
         ("camera", "offset_m", [1, 2], r"'camera\.offset_m': expected a list of 3 numbers"),
         ("array", "element_pattern", "dipole", r"'array\.element_pattern': expected one of"),
         ("ue", "antenna_height_m", True, r"'ue\.antenna_height_m': expected a number, got bool"),
+        ("ue", "gps_sigma_m", -0.5, r"'ue\.gps_sigma_m': expected a finite standard deviation"),
         ("bs", "latitude_deg", 95.0, r"'bs\.latitude_deg': expected a latitude in \[-90, 90\]"),
     ],
 )

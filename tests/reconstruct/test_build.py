@@ -11,7 +11,7 @@ from meshtwin.constants import REFLECTANCE_BY_CLASS
 from meshtwin.data.site import Site
 from meshtwin.gps import enu_to_latlon
 from meshtwin.perception.base import Instance, PerceptionResult
-from meshtwin.reconstruct.build import UE_RAY_GATE_M, build_twin, identify_ue, point_reflector
+from meshtwin.reconstruct.build import build_twin, identify_ue, point_reflector, ue_ray_gate_m
 from meshtwin.reconstruct.meshing import MeshingConfig
 from meshtwin.twin import TwinWarning
 
@@ -148,12 +148,24 @@ def test_ue_identification_and_gps_outside_the_view(make_twin):
     pts_far = {1: pts[1] - 4.0 * ahead}  # move the patch 4 m towards the camera
     assert identify_ue(pts_far, fix - 1.0 * ahead, eye)[0] is None
     # the ray gate: a fix 2.9 m beside the patch across the camera ray is within the match
-    # radius but the patch's middle ray misses it by 2.9 m (> UE_RAY_GATE_M): not the UE; the same
-    # offset along the ray passes (the ray meets the fix's range there)
+    # radius but the patch's middle ray misses it by 2.9 m (> the 2.5 m gate of a 0.5 m receiver):
+    # not the UE; the same offset along the ray passes (the ray meets the fix's range there)
     across = np.array([-ahead[1], ahead[0], 0.0])
     assert identify_ue(pts, fix + 2.9 * across, eye)[0] == 1
-    assert identify_ue(pts, fix + 2.9 * across, eye, ray_gate_m=UE_RAY_GATE_M)[0] is None
-    assert identify_ue(pts, fix + 2.0 * ahead, eye, ray_gate_m=UE_RAY_GATE_M)[0] == 1
+    gate = ue_ray_gate_m(0.5)
+    assert gate == pytest.approx(2.5)
+    assert identify_ue(pts, fix + 2.9 * across, eye, ray_gate_m=gate)[0] is None
+    assert identify_ue(pts, fix + 2.0 * ahead, eye, ray_gate_m=gate)[0] == 1
+    # build_twin takes the gate from the site's GPS accuracy: a 1.2 m receiver's 4.6 m gate
+    # accepts a fix 2.9 m across the ray (towards the image's middle, within the view) that a
+    # 0.5 m receiver's rejects
+    off = enu_to_latlon((fix - 2.9 * across)[:2], *site.bs_latlon_deg)
+    for sigma, expect in ((0.5, None), (1.2, 1)):
+        noisy_site = dataclasses.replace(site, ue_gps_sigma_m=sigma)
+        twin, msg = _build_with_warnings(
+            make_twin, perception=per, site=noisy_site, ue_latlon_deg=[off[0], off[1]]
+        )
+        assert twin.ue_object_id == expect, msg
     # (passing over a nearer candidate that fails the gate for the next one: the doctest)
     behind = enu_to_latlon(np.array([0.0, -15.0]), *site.bs_latlon_deg)  # south of the camera
     twin, msg = _build_with_warnings(

@@ -22,6 +22,7 @@ def test_written_dataset_reads_back(tiny_dataset, tiny_file):
     ds = read_scenario(tiny_dataset)
     assert len(ds) == 3
     assert ds.site.name == "tiny" and ds.site.camera.intrinsics.width_px == 240
+    assert ds.site.ue_gps_sigma_m == s.ue.gps_noise_m  # the receiver's accuracy, for the twin
     np.testing.assert_array_equal(ds.index, [1, 2, 3])
     assert np.all(np.isfinite(ds.powers)) and ds.powers.shape == (3, 64)
     # the label is the argmax of the written powers (0-based inside, 1-based in the CSV)
