@@ -6,9 +6,11 @@ of samples whose best beam is an edge beam, whose UE is beyond the codebook's st
 of the camera's view, or behind a blocked line of sight; then the L2 codebook's properties.
 Writes OUT/realism.json and OUT/realism.md and prints the table.
 
-The data are generated into OUT/data (reused on a rerun) thinned by --stride: every stride-th
-sample of the full-size scenario, so that every pass is represented at a fraction of the cost.
-Images are rendered small (GPS-LoS does not look at them).
+The data are generated into OUT/data (reused on a rerun): by default every sample of each
+scenario (about 27 min for the four default scenarios on 2 cores), or thinned by --stride to every
+stride-th sample for a quick look. A thinned set keeps every pass but misjudges the tails:
+blockage comes in passes and a scenario has only 16-26 of them, so its 95th-percentile loss can
+move by decibels. Images are rendered small (GPS-LoS does not look at them).
 
     .venv/bin/python compare/realism.py --out runs/realism                 # default scenarios
     .venv/bin/python compare/realism.py --set harsh --out runs/realism-harsh
@@ -52,7 +54,13 @@ def main(argv=None) -> int:
         default=None,
         help="samples of the full scenario that the stride thins (default: each file's)",
     )
-    p.add_argument("--stride", type=int, default=6, help="keep every stride-th sample (6)")
+    p.add_argument(
+        "--stride",
+        type=int,
+        default=1,
+        help="keep every stride-th sample (default 1: all; e.g. 6 for a quick look whose 95th "
+        "percentiles are unreliable)",
+    )
     p.add_argument("--image", type=_size, default=(160, 90), metavar="WxH", help="image size")
     p.add_argument(
         "--workers",
