@@ -34,8 +34,8 @@ if TYPE_CHECKING:
 __all__ = [
     "REFLECTOR_CLASS",
     "UE_MATCH_RADIUS_M",
-    "UE_RAY_GATE_BASE_M",
     "UE_RAY_GATE_SIGMAS",
+    "UE_RAY_GATE_SLACK_M",
     "build_twin",
     "identify_ue",
     "object_points",
@@ -69,14 +69,15 @@ UE_MATCH_RADIUS_M = 3.0
 
 #: A candidate is the UE only if the camera ray through the middle of its image extent passes
 #: within :func:`ue_ray_gate_m` of the GPS fix horizontally: the UE's antenna is on its car's
-#: roof, so the ray misses the fix by the GPS error's cross-ray part plus the antenna's offset from
-#: the car's middle, while a car ahead of or behind the UE in its own lane, whose end comes within
-#: :data:`UE_MATCH_RADIUS_M` of the fix, has its middle 5-7 m away. The gate is this slack for the
-#: antenna offset and the extent's ends [m] ...
-UE_RAY_GATE_BASE_M = 1.0
+#: roof, so the ray misses the fix by the GPS error's cross-ray part and the antenna's offset from
+#: the extent's middle, while a car ahead of or behind the UE in its own lane, whose end comes
+#: within :data:`UE_MATCH_RADIUS_M` of the fix, has its middle 5-7 m away. The gate adds in
+#: quadrature this slack for the antenna's offset [m] (rays up to 2.05 m off a fix with 0.18 m of
+#: error were seen on true UEs) ...
+UE_RAY_GATE_SLACK_M = 2.0
 
-#: ... plus this many standard deviations of the GPS error per axis (the site's
-#: ``ue_gps_sigma_m``): 2.5 m for a 0.5 m receiver, 4.6 m for a 1.2 m one.
+#: ... and this many standard deviations of the GPS error per axis (the site's
+#: ``ue_gps_sigma_m``): 2.5 m for a 0.5 m receiver, 3.6 m for a 1.0 m one.
 UE_RAY_GATE_SIGMAS = 3.0
 
 #: A candidate whose points near the fix are this much closer to the camera than the fix is an
@@ -164,12 +165,16 @@ def ue_on_camera_ray(points_m: NDArray, fix_m: NDArray, eye_m: NDArray) -> NDArr
 
 
 def ue_ray_gate_m(gps_sigma_m: float) -> float:
-    """The UE identification's ray gate [m] for GPS fixes with this error per axis [m].
+    """The UE identification's ray gate [m] for GPS fixes with this error per axis [m]:
+    :data:`UE_RAY_GATE_SLACK_M` and :data:`UE_RAY_GATE_SIGMAS` standard deviations added in
+    quadrature (independent errors).
 
     >>> ue_ray_gate_m(0.5)
     2.5
+    >>> round(ue_ray_gate_m(1.0), 2), ue_ray_gate_m(0.0)
+    (3.61, 2.0)
     """
-    return UE_RAY_GATE_BASE_M + UE_RAY_GATE_SIGMAS * float(gps_sigma_m)
+    return float(np.hypot(UE_RAY_GATE_SLACK_M, UE_RAY_GATE_SIGMAS * float(gps_sigma_m)))
 
 
 def identify_ue(

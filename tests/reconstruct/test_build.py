@@ -156,7 +156,7 @@ def test_ue_identification_and_gps_outside_the_view(make_twin):
     assert gate == pytest.approx(2.5)
     assert identify_ue(pts, fix + 2.9 * across, eye, ray_gate_m=gate)[0] is None
     assert identify_ue(pts, fix + 2.0 * ahead, eye, ray_gate_m=gate)[0] == 1
-    # build_twin takes the gate from the site's GPS accuracy: a 1.2 m receiver's 4.6 m gate
+    # build_twin takes the gate from the site's GPS accuracy: a 1.2 m receiver's 4.1 m gate
     # accepts a fix 2.9 m across the ray (towards the image's middle, within the view) that a
     # 0.5 m receiver's rejects
     off = enu_to_latlon((fix - 2.9 * across)[:2], *site.bs_latlon_deg)
