@@ -263,8 +263,7 @@ def build_twin(
     site : meshtwin.data.site.Site
         The BS site: its ``camera`` and ``bs`` poses, its GPS fix ``bs_latlon_deg`` (the world
         frame's origin, the ground below the BS) [deg] and the UE's ``ue_antenna_height_m`` above
-        the ground [m], whose GPS error ``ue_gps_sigma_m`` [m] sets the UE identification's
-        ray gate (:func:`ue_ray_gate_m`).
+        the ground [m]; its ``ue_gps_sigma_m`` sets the ray gate (:func:`ue_ray_gate_m`).
     ue_latlon_deg : array_like, shape (2,)
         UE GPS fix (latitude, longitude) [deg].
     meshing : MeshingConfig, optional
@@ -296,8 +295,7 @@ def build_twin(
     points = object_points(perception, camera)
     ue_xyz = latlon_to_enu(ue_ll[0], ue_ll[1], ref[0], ref[1])
     ue_xyz = np.array([ue_xyz[0], ue_xyz[1], float(site.ue_antenna_height_m)])
-    gate = ue_ray_gate_m(site.ue_gps_sigma_m)
-    ue_id, ue_dist = _locate_ue(_car_like(points, perception), ue_xyz, camera, gate, notes)
+    ue_id, ue_dist = _locate_ue(_car_like(points, perception), ue_xyz, site, notes)
     if meshing.ue_from_image and ue_id is not None:
         ue_xyz = ue_on_camera_ray(points[ue_id], ue_xyz, camera.pose.position_m)
     timings["reconstruction"] = time.perf_counter() - t0
@@ -376,18 +374,16 @@ def _car_like(points: dict[int, NDArray], perception: PerceptionResult) -> dict[
 
 
 def _locate_ue(
-    points: dict[int, NDArray],
-    ue_xyz: NDArray,
-    camera: Camera,
-    ray_gate_m: float,
-    notes: list[str],
+    points: dict[int, NDArray], ue_xyz: NDArray, site: Site, notes: list[str]
 ) -> tuple[int | None, float]:
-    """:func:`identify_ue` (with the ray gate ``ray_gate_m`` [m]) within the camera's view;
-    appends to ``notes`` when the UE is not seen.
+    """:func:`identify_ue` (with the ray gate of the site's GPS accuracy, :func:`ue_ray_gate_m`)
+    within the site camera's view; appends to ``notes`` when the UE is not seen.
 
     Returns (instance id or None, match distance [m]).
     """
-    ue_id, ue_dist = identify_ue(points, ue_xyz, camera.pose.position_m, ray_gate_m)
+    camera = site.camera
+    gate = ue_ray_gate_m(site.ue_gps_sigma_m)
+    ue_id, ue_dist = identify_ue(points, ue_xyz, camera.pose.position_m, gate)
     uv, front = camera.project(ue_xyz[None])
     in_view = bool(front[0] and in_image(uv, camera.intrinsics)[0])
     if not in_view:

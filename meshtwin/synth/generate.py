@@ -568,8 +568,7 @@ def line_of_sight_report(scenario: Scenario) -> dict:
     """Share of samples whose BS -> UE line of sight is blocked, by geometry alone.
 
     One ray per sample from the BS array centre to the UE antenna, cast against the true meshes
-    (no path solving), so a whole scenario takes seconds. The ground-truth ray tracer agrees:
-    with refraction off, a blocked ray means no line-of-sight path.
+    (seconds per scenario); with refraction off, a blocked ray means no line-of-sight path.
 
     Returns
     -------

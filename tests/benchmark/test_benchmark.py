@@ -104,21 +104,21 @@ def test_tables_report_and_figures_are_written(tiny_run):
 #: DBA (per scenario and overall) and L1 top-1 accuracy of the tiny run, which is bit-reproducible:
 #: one test sample ranked differently moves a DBA by more than 0.004, so the tolerance of 1e-3
 #: passes float noise only. The end-to-end network is left out (torch's CPU kernels are not
-#: bit-stable across machines); its training-set size is checked instead.
+#: bit-stable across machines); its training-set size is checked instead. Re-pinned when the
+#: shipped synth31 changed (GPS noise 0.5 -> 0.7 m moves every fix; synth32 is unchanged).
 PINNED = {
     "ceiling": (1.0, 1.0, 1.0, 0.923077),
-    "gps_los": (0.75, 0.613333, 0.697436, 0.923077),
-    "dt_point": (0.641667, 0.613333, 0.630769, 0.769231),
-    "dt_point_adapt": (0.516667, 0.64, 0.564103, 0.769231),
-    "dt_point_adapt_beams": (0.670833, 0.593333, 0.641026, 0.769231),
-    "dt_mesh": (0.858333, 0.88, 0.866667, 0.846154),
-    "dt_mesh_frame": (0.766667, 0.666667, 0.728205, 0.923077),
-    # the same paths as dt_mesh added coherently: dt_mesh's values before incoherent combining
-    "dt_mesh_coherent": (0.85, 0.88, 0.861538, 0.846154),
-    "dt_mesh_hedged": (0.833333, 0.853333, 0.841026, 0.923077),
-    "dt_mesh_adapt": (0.875, 0.92, 0.892308, 0.769231),
-    "dt_mesh_adapt_beams": (0.883333, 0.92, 0.897436, 0.769231),
-    "dt_mesh_calibrated": (0.858333, 0.88, 0.866667, 0.846154),
+    "gps_los": (0.691667, 0.613333, 0.661538, 0.923077),
+    "dt_point": (0.608333, 0.613333, 0.610256, 0.769231),
+    "dt_point_adapt": (0.475, 0.633333, 0.535897, 0.846154),
+    "dt_point_adapt_beams": (0.629167, 0.593333, 0.615385, 0.692308),
+    "dt_mesh": (0.841667, 0.88, 0.85641, 0.846154),
+    "dt_mesh_frame": (0.683333, 0.666667, 0.676923, 0.923077),
+    "dt_mesh_coherent": (0.816667, 0.88, 0.841026, 0.846154),
+    "dt_mesh_hedged": (0.883333, 0.853333, 0.871795, 0.846154),
+    "dt_mesh_adapt": (0.85, 0.92, 0.876923, 0.769231),
+    "dt_mesh_adapt_beams": (0.85, 0.92, 0.876923, 0.769231),
+    "dt_mesh_calibrated": (0.825, 0.88, 0.846154, 0.846154),
 }
 
 
