@@ -133,8 +133,11 @@ def test_same_seed_same_predictions_and_save_load_round_trip(tmp_path):
     assert [x[:2] for x in seen] == [(1, 2), (2, 2)]
     assert a.summary["steps"] == 4  # 2 + 2 + 1 -> the lone last sample joins the second batch
     assert a.loss_curve == b.loss_curve
-    pa, pb = a.predict(images, centres, batch_size=2), b.predict(images, centres)
+    pa, pb = a.predict(images, centres), b.predict(images, centres)
     np.testing.assert_array_equal(pa, pb)
+    # another batch size gives the same predictions up to float32 rounding (torch's CPU kernels
+    # may pick another algorithm per batch size)
+    np.testing.assert_allclose(a.predict(images, centres, batch_size=2), pa, rtol=1e-5, atol=1e-6)
     c = train_end_to_end(images, centres, targets, E2EConfig(**{**config.to_dict(), "seed": 4}))
     assert not np.array_equal(c.predict(images, centres), pa)
 
