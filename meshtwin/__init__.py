@@ -1,7 +1,8 @@
 """meshtwin: radio digital twins of a mmWave BS's surroundings, built from one camera image.
 
-Importing the package only configures the libLLVM that Dr.Jit will use (see :mod:`meshtwin._llvm`);
-every stage is imported on demand, e.g. ``from meshtwin import beams``.
+Importing the package only configures the libLLVM that Dr.Jit will use (see :mod:`meshtwin._llvm`)
+and one OpenBLAS thread (below); every stage is imported on demand, e.g.
+``from meshtwin import beams``.
 """
 
 import os

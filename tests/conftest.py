@@ -1,15 +1,13 @@
 """Session fixtures shared by the test folders: tiny synthetic scenarios that ray trace in a few
 seconds, generated once per test session."""
 
-import os
-
-# before numpy loads (see meshtwin/__init__.py): one OpenBLAS thread, as in the package's processes
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
 import dataclasses
 import json
 
 import pytest
+
+# imported before any test module loads numpy: importing meshtwin sets its one OpenBLAS thread
+import meshtwin  # noqa: F401
 
 TINY = {
     "name": "tiny",
