@@ -293,8 +293,9 @@ def run_tasks(
         return
     from distributed import as_completed
 
-    # hash=False: a unique key per call (a key shared with a finished run may be being released)
-    shared = [client.scatter(a, broadcast=True, hash=False) for a in args]
+    # hash=False: a unique key per call (a key shared with a finished run may be being released);
+    # each argument inside a list of one, or scatter would send a dict's or list's items apart
+    shared = [client.scatter([a], broadcast=True, hash=False)[0] for a in args]
     run_id = uuid.uuid4().hex[:8]  # keys must be unique on a scheduler shared by several runs
     futures = client.map(
         single_threaded,

@@ -114,6 +114,9 @@ class MethodContext:
         ``wrap(iterable, desc=...)`` progress wrapper.
     cache : dict
         Shared between the runs of one method (and across methods), e.g. prepared images.
+    cluster : meshtwin.parallel.Cluster or None
+        The run's open cluster, for per-sample work a method spreads over its workers (None:
+        in this process).
     """
 
     cfg: BenchmarkConfig
@@ -123,6 +126,7 @@ class MethodContext:
     log: Callable[[str], None]
     wrap: Callable
     cache: dict = dataclasses.field(default_factory=dict)
+    cluster: object | None = None
 
     def cached(self, key: str, make: Callable[[], object]):
         """``cache[key]``, computed by ``make()`` the first time."""
@@ -466,7 +470,6 @@ register(
 )
 def _dt_mesh_calibrated(ctx: MethodContext, seed: int) -> Prediction:
     from meshtwin.adapt.material_fit import CalibrationSample, fit_materials
-    from meshtwin.propagation.sionna_mesh import MeshSimulator, UEInsideMeshError
 
     data, twins, cfg = ctx.data, ctx.require_twins(), ctx.cfg
     cal = data.cal_keys
@@ -478,20 +481,34 @@ def _dt_mesh_calibrated(ctx: MethodContext, seed: int) -> Prediction:
         f"dt_mesh_calibrated: materials fitted on {len(samples)} samples, loss "
         f"{mfit.loss_curve[0]:.2f} -> {mfit.loss_curve[-1]:.2f} dB^2"
     )
-    sim_cfg = mesh_sim_config(cfg)
+    from meshtwin.parallel import run_tasks
+
+    keys = list(data.test_keys)
+    args = (data.l2, data.l1, mesh_sim_config(cfg), mfit.materials, mfit.gain_db)
+    done = run_tasks(
+        _calibrated_ranks, [twins.twins[k] for k in keys], ctx.cluster, args=args, key="calibrated"
+    )
+    by_pos = dict(ctx.wrap(done, desc="calibrated mesh", total=len(keys)))
     ranks, l1_ranks = [], []
-    for k in ctx.wrap(data.test_keys, desc="calibrated mesh"):
-        try:
-            sim = MeshSimulator(
-                twins.twins[k], data.l2, data.l1, sim_cfg, mfit.materials, mfit.gain_db
-            )
-            res = sim.simulate()
-        except UEInsideMeshError:  # same fallback as dt_mesh (counted there)
-            res = None
-        if res is None or res.num_paths == 0:
-            ranks.append(twins.mesh_l2_rank[k])
-            l1_ranks.append(twins.mesh_l1_rank[k])
-            continue
-        ranks.append(np.argsort(-res.l2_powers, kind="stable"))
-        l1_ranks.append(np.argsort(-res.l1_powers, kind="stable"))
+    for pos, k in enumerate(keys):
+        got = by_pos[pos]
+        if got is None:  # same fallback as dt_mesh (counted there)
+            got = (twins.mesh_l2_rank[k], twins.mesh_l1_rank[k])
+        ranks.append(got[0])
+        l1_ranks.append(got[1])
     return Prediction(Rankings(np.stack(ranks), np.stack(l1_ranks)), artefact=mfit)
+
+
+def _calibrated_ranks(twin, l2, l1, sim_cfg, materials, gain_db):
+    """One test twin simulated with the fitted materials: its (L2, L1) beam ranks, best first
+    (int arrays of shape (64,), (6,)), or None where the mesh mode cannot run or finds no path.
+    A pure function of its arguments, run on a cluster worker (or in this process)."""
+    from meshtwin.propagation.sionna_mesh import MeshSimulator, UEInsideMeshError
+
+    try:
+        res = MeshSimulator(twin, l2, l1, sim_cfg, materials, gain_db).simulate()
+    except UEInsideMeshError:
+        return None
+    if res.num_paths == 0:
+        return None
+    return np.argsort(-res.l2_powers, kind="stable"), np.argsort(-res.l1_powers, kind="stable")

@@ -91,9 +91,10 @@ def run_benchmark(
             twins = simulate_twins(data, cfg, use_mesh, wrap, log, frame=frame, cluster=cluster)
         timings["twins_and_simulation"] = time.perf_counter() - t0
 
-    out.mkdir(parents=True, exist_ok=True)
-    ctx = MethodContext(cfg, data, twins, out, log, wrap)
-    ranked = [run_method(m, ctx) for m in methods]
+        out.mkdir(parents=True, exist_ok=True)
+        ctx = MethodContext(cfg, data, twins, out, log, wrap, cluster=cluster)
+        ranked = [run_method(m, ctx) for m in methods]
+    ctx = dataclasses.replace(ctx, cluster=None)  # the cluster closed with the with-block
     timings["methods"] = sum(r.seconds_total for r in ranked)
 
     scores = score_methods(data, ranked)

@@ -272,12 +272,13 @@ def test_adding_a_method_is_one_registration(tiny_run, tmp_path):
 
 
 def test_a_cluster_gives_the_same_rows(tiny_run, tmp_path):
-    """The twin stage on a LocalCluster of two workers: every deterministic row as in-process."""
+    """The twin stage and the calibrated row's simulations on a LocalCluster of two workers:
+    every deterministic row as in-process."""
     import shutil
 
     out, results, _ = tiny_run
     shutil.copytree(out / "data", tmp_path / "r" / "data")
-    methods = ("ceiling", "gps_los", "dt_point", "dt_mesh", "dt_mesh_frame")
+    methods = ("ceiling", "gps_los", "dt_point", "dt_mesh", "dt_mesh_frame", "dt_mesh_calibrated")
     cfg = _tiny_config(SCENES[:2], workers=2, methods=methods)
     again = run_benchmark(cfg, tmp_path / "r", log=lambda _: None)
     for table in ("dba", "l1_accuracy", "l2_power_loss_db"):
