@@ -19,7 +19,7 @@ from tqdm import tqdm
 
 from meshtwin.benchmark import BenchmarkConfig, method_names, run_benchmark, scenario_files
 from meshtwin.benchmark.protocol import SCENARIO_SETS
-from meshtwin.cli._common import cluster_config, cluster_options
+from meshtwin.cli._common import cluster_config, cluster_options, resume_option
 from meshtwin.constants import MEASUREMENT_SUBCARRIERS
 
 
@@ -29,8 +29,15 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0], parents=[cluster_options()])
-    p.add_argument("--out", default="runs/paper", help="run folder (data cached in OUT/data)")
+    p = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0], parents=[resume_option(), cluster_options()]
+    )
+    p.add_argument(
+        "--out",
+        default="runs/paper",
+        help="run folder (data cached in OUT/data; a rerun resumes from the stages kept in "
+        "OUT/stages)",
+    )
     p.add_argument(
         "--set",
         dest="scenario_set",
@@ -122,6 +129,7 @@ def main(argv=None) -> int:
         workers=cluster.workers,
         scheduler=cluster.scheduler,
         gather=cluster.gather,
+        resume=not a.fresh,
     )
     t0 = time.perf_counter()
     run_benchmark(

@@ -149,6 +149,11 @@ class BenchmarkConfig:
     methods : tuple of str or None
         Method names of :mod:`meshtwin.benchmark.methods` to run; None runs every registered
         method (results.json records the resolved tuple).
+    resume : bool
+        Load the stages an earlier run in the same folder finished and kept (the twin stage,
+        each method's rankings; :mod:`meshtwin.benchmark.resume`), where they were computed
+        under the same settings, data and code. False recomputes every stage (and keeps the
+        new ones). Either way the results are the same.
     """
 
     scenarios: tuple[str, ...]
@@ -179,6 +184,7 @@ class BenchmarkConfig:
     scheduler: str | None = None
     gather: bool = False
     methods: tuple[str, ...] | None = None
+    resume: bool = True
 
     def cluster_config(self):
         """Where the run's per-sample tasks run (:class:`meshtwin.parallel.ClusterConfig`)."""

@@ -22,6 +22,7 @@ from meshtwin.benchmark.methods import (
 from meshtwin.benchmark.protocol import BenchmarkConfig, prepare_data
 from meshtwin.benchmark.realism import scenario_realism
 from meshtwin.benchmark.results import Results
+from meshtwin.benchmark.resume import STAGE_DIR, StageStore, run_digest
 from meshtwin.benchmark.scoring import dba_by_condition, score_methods
 from meshtwin.benchmark.twins import TwinPredictions, mesh_sim_config, simulate_twins
 from meshtwin.parallel import open_cluster
@@ -57,7 +58,9 @@ def run_benchmark(
     ----------
     cfg : BenchmarkConfig
     out : path-like
-        Run folder (data are generated into ``out/data`` and reused on the next run).
+        Run folder (data are generated into ``out/data`` and reused on the next run; the twin
+        stage and each method's rankings are kept in ``out/stages`` and reused by a rerun with
+        the same settings, data and code: :mod:`meshtwin.benchmark.resume`).
     log : callable
         Receives one line per stage.
     progress : callable, optional
@@ -83,17 +86,39 @@ def run_benchmark(
         realism = {s.name: scenario_realism(s.ds) for s in data.scenarios}
         timings["data"] = time.perf_counter() - t0
 
+        stages = StageStore(out / STAGE_DIR, enabled=cfg.resume, log=log)
+        resumed: list[str] = []
         t0 = time.perf_counter()
         twins = None
         if any(m.twin for m in methods):
             frame = any(m.twin == "mesh_frame" for m in methods)
             use_mesh = frame or any(m.twin == "mesh" for m in methods)
-            twins = simulate_twins(data, cfg, use_mesh, wrap, log, frame=frame, cluster=cluster)
-        timings["twins_and_simulation"] = time.perf_counter() - t0
+            name = "twins" + ("-mesh" if use_mesh else "") + ("-frame" if frame else "")
+            digest = run_digest(cfg, data, with_seeds=False)
+            kept = stages.load(name, digest)
+            if kept is None:
+                twins = simulate_twins(data, cfg, use_mesh, wrap, log, frame=frame, cluster=cluster)
+                seconds = time.perf_counter() - t0
+                stages.save(name, digest, (twins, seconds))
+            else:
+                twins, seconds = kept
+                resumed.append(name)
+            timings["twins_and_simulation"] = seconds
+        else:
+            timings["twins_and_simulation"] = time.perf_counter() - t0
 
         out.mkdir(parents=True, exist_ok=True)
         ctx = MethodContext(cfg, data, twins, out, log, wrap, cluster=cluster)
-        ranked = [run_method(m, ctx) for m in methods]
+        digest = run_digest(cfg, data, with_seeds=True)
+        ranked = []
+        for m in methods:
+            kept = stages.load(f"method-{m.name}", digest)
+            if kept is None:
+                kept = run_method(m, ctx)
+                stages.save(f"method-{m.name}", digest, kept)
+            else:
+                resumed.append(f"method-{m.name}")
+            ranked.append(kept)
     ctx = dataclasses.replace(ctx, cluster=None)  # the cluster closed with the with-block
     timings["methods"] = sum(r.seconds_total for r in ranked)
 
@@ -114,6 +139,7 @@ def run_benchmark(
             "realism": realism,
             "codebook": codebook_properties(data.l2),
             "dba_by_condition": by_condition,
+            "resumed_stages": resumed,
         },
     )
     if twins is not None:

@@ -24,6 +24,7 @@ __all__ = [
     "parse_latlon",
     "perception_options",
     "progress_bar",
+    "resume_option",
     "samples_option",
     "seed_option",
     "simulator_options",
@@ -194,6 +195,20 @@ def onnx_model_options() -> argparse.ArgumentParser:
         metavar="F",
         help="ONNX semantic segmentation model for classes COCO lacks (tree, pole, "
         "building); without it geometric rules are used",
+    )
+    return parser
+
+
+def resume_option() -> argparse.ArgumentParser:
+    """``--fresh``: recompute every benchmark stage instead of loading the kept ones."""
+    parser, _ = _parent()
+    parser.add_argument(
+        "--fresh",
+        action="store_true",
+        help="recompute the twin stage and every method instead of loading what an earlier, "
+        "interrupted run in the same --out kept in --out/stages (kept stages are only ever "
+        "loaded when their settings, data and code are the same as this run's, so the results "
+        "are the same either way)",
     )
     return parser
 

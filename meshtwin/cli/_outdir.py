@@ -28,8 +28,9 @@ OWN_OUTPUT: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
 
 
 #: Per command: folders that mark its output too when the folder holds nothing else (a run
-#: stopped before its first result: ``meshtwin demo`` generates its data cache first).
-OWN_CACHE: dict[str, tuple[str, ...]] = {"demo": ("data",)}
+#: stopped before its first result: ``meshtwin demo`` generates its data cache first, then
+#: keeps its finished stages).
+OWN_CACHE: dict[str, tuple[str, ...]] = {"demo": ("data", "stages")}
 
 
 class OutputFolderError(ValueError):

@@ -10,6 +10,7 @@ from meshtwin.cli._common import (
     cluster_config,
     cluster_options,
     out_option,
+    resume_option,
     samples_option,
 )
 from meshtwin.cli._outdir import check_out, force_option
@@ -43,6 +44,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                 "take the first N samples of each scenario instead of every "
                 f"{DEMO_STRIDE}th of its samples (the default)"
             ),
+            resume_option(),
             cluster_options(),
         ],
     )
@@ -75,6 +77,7 @@ def run(args: argparse.Namespace) -> int:
         workers=cluster.workers,
         scheduler=cluster.scheduler,
         gather=cluster.gather,
+        resume=not args.fresh,
     )
     if args.samples:
         cfg = dataclasses.replace(cfg, samples_per_scenario=args.samples, stride=1)

@@ -285,3 +285,38 @@ def test_a_cluster_gives_the_same_rows(tiny_run, tmp_path):
         for m in methods:
             assert again[table][m] == results[table][m], (table, m)
     assert again["fallbacks"] == results["fallbacks"]
+
+
+def test_a_rerun_resumes_from_the_kept_stages_with_the_same_results(tiny_run, tmp_path):
+    """A rerun in the same folder loads the twin stage and every method's rankings; killed
+    mid-way (a stage missing, another damaged) it recomputes just those; --fresh recomputes."""
+    import shutil
+
+    out, results, _ = tiny_run
+    run = tmp_path / "r"
+    shutil.copytree(out, run)
+    kept = sorted(p.name.split(".")[0] for p in (run / "stages").glob("*.pkl"))
+    assert kept == sorted(["twins-mesh-frame"] + [f"method-{m}" for m in METHODS])
+    lines = []
+    again = run_benchmark(_tiny_config(SCENES[:2]), run, log=lines.append)
+    assert sorted(again["resumed_stages"]) == kept
+    assert not any(line.startswith("twins:") for line in lines)  # no twin was built
+    for table in ("dba", "l1_accuracy", "l2_power_loss_db", "fallbacks"):
+        assert again[table] == results[table], table
+    for stage in ("twins_and_simulation", "methods"):  # as measured when the stages ran
+        assert again["timings_s"][stage] == results["timings_s"][stage]
+
+    next(iter((run / "stages").glob("method-dt_point.*.pkl"))).unlink()
+    damaged = next(iter((run / "stages").glob("method-gps_los.*.pkl")))
+    damaged.write_bytes(damaged.read_bytes()[:40])
+    again = run_benchmark(_tiny_config(SCENES[:2]), run, log=lambda _: None)
+    resumed = set(again["resumed_stages"])
+    assert resumed == set(kept) - {"method-dt_point", "method-gps_los"}
+    assert again["dba"] == results["dba"]
+
+    methods = ("gps_los", "dt_point")
+    fresh = run_benchmark(
+        _tiny_config(SCENES[:2], methods=methods, resume=False), run, log=lambda _: None
+    )
+    assert fresh["resumed_stages"] == []
+    assert fresh["dba"] == {m: results["dba"][m] for m in methods}

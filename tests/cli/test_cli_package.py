@@ -78,7 +78,8 @@ def test_every_option_explains_itself():
                 "seed": 0,
             },
         ),
-        (["demo"], {"out": "runs/demo", "samples": None}),
+        (["demo"], {"out": "runs/demo", "samples": None, "fresh": False}),
+        (["demo", "--fresh"], {"fresh": True}),
     ],
 )
 def test_defaults(argv, expected):

@@ -111,3 +111,18 @@ def test_debug_shows_the_traceback(tmp_path):
     with pytest.raises(ValueError, match="existing file"):
         main(["--debug", "simulate", "no_such_twin", "--out", str(user)])
     assert user.read_bytes() == USER_BYTES
+
+
+def test_a_stopped_demo_run_is_its_own_output(tmp_path):
+    """A demo stopped before its first result holds only its data cache and kept stages: rerun,
+    it resumes there without --force; a folder with anything else in it is still refused."""
+    from meshtwin.cli._outdir import OutputFolderError, check_out
+
+    run = tmp_path / "demo"
+    (run / "data" / "synth31").mkdir(parents=True)
+    assert check_out(run, "demo") == run
+    (run / "stages").mkdir()
+    assert check_out(run, "demo") == run
+    (run / "notes.txt").write_text("mine")
+    with pytest.raises(OutputFolderError, match="not the output of"):
+        check_out(run, "demo")
