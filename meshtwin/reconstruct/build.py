@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from meshtwin.camera import BSPose, Camera, in_image
-from meshtwin.constants import REFLECTANCE_BY_CLASS, UE_VEHICLE_CLASSES
+from meshtwin.constants import REFLECTANCE_BY_CLASS, UE_VEHICLE_CLASSES, VEHICLE_SIZE_M
 from meshtwin.gps import latlon_to_enu
 from meshtwin.materials import material_for_class
 from meshtwin.perception.base import PerceptionResult
@@ -25,6 +25,11 @@ from meshtwin.reconstruct.meshing import (
     ReconstructedMesh,
     ground_plane,
     mesh_object,
+)
+from meshtwin.reconstruct.ue_direction import (
+    azimuth_extent,
+    centre_azimuth,
+    hidden_azimuth_ends,
 )
 from meshtwin.twin import DigitalTwin, PointReflector, TwinObject, TwinWarning
 
@@ -117,7 +122,16 @@ def point_reflector(points_m: NDArray, class_name: str, bs: BSPose) -> PointRefl
     return PointReflector(pos, float(bs.azimuth_deg(pos[None])[0]), REFLECTANCE_BY_CLASS[key])
 
 
-def ue_on_camera_ray(points_m: NDArray, fix_m: NDArray, eye_m: NDArray) -> NDArray:
+def ue_on_camera_ray(
+    points_m: NDArray,
+    fix_m: NDArray,
+    eye_m: NDArray,
+    *,
+    car_size_m: tuple[float, float] | None = None,
+    car_axis: ArrayLike | None = None,
+    hidden_ends: tuple[bool, bool] = (False, False),
+    column_rad: float | None = None,
+) -> NDArray:
     """The UE antenna moved onto the camera ray through the middle of its car's image extent.
 
     The image fixes the car's direction from the camera to a fraction of a degree; a GPS fix is
@@ -130,6 +144,13 @@ def ue_on_camera_ray(points_m: NDArray, fix_m: NDArray, eye_m: NDArray) -> NDArr
     (measured on 100 synth31 samples: median error 0.31 deg with noisy depth, 0.18 deg with the
     extent's middle).
 
+    With the car's size and length axis (``car_size_m``, ``car_axis``) the ray goes through the
+    car's middle instead of its extent's middle: seen obliquely, a car's extent leans towards the
+    boresight (its two ends at different ranges, its end face visible), by about a degree beyond
+    35 deg off the boresight, several where the image border cuts the car
+    (:func:`meshtwin.reconstruct.ue_direction.centre_azimuth`, which also takes the one seen
+    end where ``hidden_ends`` says the other is cut).
+
     Parameters
     ----------
     points_m : ndarray, shape (n, 3)
@@ -138,6 +159,15 @@ def ue_on_camera_ray(points_m: NDArray, fix_m: NDArray, eye_m: NDArray) -> NDArr
         The UE antenna from the GPS fix, ENU [m].
     eye_m : ndarray, shape (3,)
         The camera centre, ENU [m].
+    car_size_m : (float, float), optional
+        The car's length and width [m] (its class's typical size).
+    car_axis : array_like, shape (2,), optional
+        Horizontal direction of the car's length (ENU).
+    hidden_ends : (bool, bool)
+        Whether the extent's low- and high-azimuth ends are cut (image border, nearer object).
+    column_rad : float, optional
+        Angular width of a pixel column [rad], for the extent's ends with the car's size
+        (:func:`meshtwin.reconstruct.ue_direction.azimuth_extent`); required with it.
 
     Returns
     -------
@@ -158,8 +188,13 @@ def ue_on_camera_ray(points_m: NDArray, fix_m: NDArray, eye_m: NDArray) -> NDArr
     azimuth = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
     lo, hi = np.percentile(azimuth, [UE_EXTENT_PERCENTILE, 100 - UE_EXTENT_PERCENTILE])
     middle = (lo + hi) / 2
-    ray = np.array([np.cos(middle), np.sin(middle)])
     rng = float(np.linalg.norm(fix[:2] - eye[:2]))
+    if car_size_m is not None and car_axis is not None:
+        if column_rad is None:
+            raise ValueError("ue_on_camera_ray: car_size_m needs column_rad, a pixel's width")
+        ends = azimuth_extent(azimuth, column_rad)
+        middle = centre_azimuth(ends, rng, car_axis, *car_size_m, hidden=hidden_ends)
+    ray = np.array([np.cos(middle), np.sin(middle)])
     xy = eye[:2] + ray * rng
     return np.array([xy[0], xy[1], fix[2]])
 
@@ -296,13 +331,14 @@ def build_twin(
     ue_xyz = latlon_to_enu(ue_ll[0], ue_ll[1], ref[0], ref[1])
     ue_xyz = np.array([ue_xyz[0], ue_xyz[1], float(site.ue_antenna_height_m)])
     ue_id, ue_dist = _locate_ue(_car_like(points, perception), ue_xyz, site, notes)
+    rng = range_image(perception, camera)
+    track = _track_enu(ue_track_latlon_deg, ref)
     if meshing.ue_from_image and ue_id is not None:
-        ue_xyz = ue_on_camera_ray(points[ue_id], ue_xyz, camera.pose.position_m)
+        ue_xyz = _ue_from_image(perception, rng, points[ue_id], ue_id, ue_xyz, site, track)
     timings["reconstruction"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     objects, skipped = [], []
-    rng = range_image(perception, camera)
     if meshing.smooth_sigma_px is None:
         clean = perception.backend == "oracle" or perception.backend == "noisy:clean"
         meshing = dataclasses.replace(
@@ -333,7 +369,6 @@ def build_twin(
         )
     extra = None
     if meshing.completion == "amodal" or meshing.ue_body:
-        track = _track_enu(ue_track_latlon_deg, ref)
         objects, extra = _complete(objects, perception, rng, site, ue_xyz, track, meshing, notes)
     gv, gf = ground_plane(bs.heading_deg)
     timings["meshing"] = time.perf_counter() - t0
@@ -395,6 +430,35 @@ def _locate_ue(
             "(occluded or not segmented)"
         )
     return ue_id, ue_dist
+
+
+def _ue_from_image(
+    perception: PerceptionResult,
+    range_m: NDArray,
+    points_m: NDArray,
+    ue_id: int,
+    fix_m: NDArray,
+    site: Site,
+    track_m: NDArray | None,
+) -> NDArray:
+    """:func:`ue_on_camera_ray` for the identified UE car: its class's length and width, its
+    length along the UE's motion (or the street), and the ends that its mask shows cut."""
+    camera = site.camera
+    cls = next(i.class_name for i in perception.instances if i.instance_id == ue_id)
+    length, width, _ = VEHICLE_SIZE_M.get(cls, VEHICLE_SIZE_M["car"])
+    axis, _ = completion.motion_axis(track_m, site.bs)
+    mask = perception.instance_id == ue_id
+    sides = completion.occluded_sides(mask, perception.instance_id, range_m, ue_id)
+    hidden = hidden_azimuth_ends(camera, fix_m, *sides)
+    return ue_on_camera_ray(
+        points_m,
+        fix_m,
+        camera.pose.position_m,
+        car_size_m=(length, width),
+        car_axis=axis,
+        hidden_ends=hidden,
+        column_rad=1.0 / camera.intrinsics.fx_px,
+    )
 
 
 def _track_enu(track_latlon_deg: ArrayLike | None, ref_deg: NDArray) -> NDArray | None:

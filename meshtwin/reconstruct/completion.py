@@ -50,6 +50,7 @@ __all__ = [
     "complete_objects",
     "facade_box",
     "length_axis",
+    "motion_axis",
     "occluded_sides",
     "tree_volume",
     "ue_body_object",
@@ -510,7 +511,7 @@ def complete_objects(
     return out, completed, notes
 
 
-def _motion_axis(track_m: NDArray | None, bs: BSPose) -> tuple[NDArray, str]:
+def motion_axis(track_m: NDArray | None, bs: BSPose) -> tuple[NDArray, str]:
     """The UE's direction of motion from its fixes (k, 2+) ENU [m], oldest first, or the axis
     perpendicular to the boresight."""
     if track_m is not None:
@@ -568,7 +569,7 @@ def ue_body_object(
     if top < height:
         notes.append(f"UE body lowered to {top:.2f} m to stay below the antenna at {ue[2]:.2f} m")
         height = top
-    axis, rule = _motion_axis(track_m, bs)
+    axis, rule = motion_axis(track_m, bs)
     yaw = float(np.degrees(np.arctan2(axis[1], axis[0])))
     v, f = geo3.box([length, width, height], [ue[0], ue[1], 0.0], yaw)
     v, f = validate_mesh(v, f, UE_BODY_NAME)

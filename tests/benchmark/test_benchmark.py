@@ -105,20 +105,21 @@ def test_tables_report_and_figures_are_written(tiny_run):
 #: one test sample ranked differently moves a DBA by more than 0.004, so the tolerance of 1e-3
 #: passes float noise only. The end-to-end network is left out (torch's CPU kernels are not
 #: bit-stable across machines); its training-set size is checked instead. Re-pinned when the
-#: shipped synth31 changed (GPS noise 0.5 -> 0.7 m moves every fix; synth32 is unchanged).
+#: shipped synth31 changed (GPS noise 0.5 -> 0.7 m moves every fix; synth32 is unchanged), and
+#: the mesh rows again when the UE antenna moved onto the ray through its car's middle.
 PINNED = {
     "ceiling": (1.0, 1.0, 1.0, 0.923077),
     "gps_los": (0.691667, 0.613333, 0.661538, 0.923077),
     "dt_point": (0.608333, 0.613333, 0.610256, 0.769231),
     "dt_point_adapt": (0.475, 0.633333, 0.535897, 0.846154),
     "dt_point_adapt_beams": (0.629167, 0.593333, 0.615385, 0.692308),
-    "dt_mesh": (0.841667, 0.88, 0.85641, 0.846154),
+    "dt_mesh": (0.833333, 0.866667, 0.846154, 0.846154),
     "dt_mesh_frame": (0.683333, 0.666667, 0.676923, 0.923077),
-    "dt_mesh_coherent": (0.816667, 0.88, 0.841026, 0.846154),
-    "dt_mesh_hedged": (0.883333, 0.853333, 0.871795, 0.846154),
-    "dt_mesh_adapt": (0.85, 0.92, 0.876923, 0.769231),
-    "dt_mesh_adapt_beams": (0.85, 0.92, 0.876923, 0.769231),
-    "dt_mesh_calibrated": (0.825, 0.88, 0.846154, 0.846154),
+    "dt_mesh_coherent": (0.816667, 0.866667, 0.835897, 0.846154),
+    "dt_mesh_hedged": (0.875, 0.88, 0.876923, 0.846154),
+    "dt_mesh_adapt": (0.841667, 0.933333, 0.876923, 0.769231),
+    "dt_mesh_adapt_beams": (0.85, 0.906667, 0.871795, 0.769231),
+    "dt_mesh_calibrated": (0.816667, 0.866667, 0.835897, 0.846154),
 }
 
 

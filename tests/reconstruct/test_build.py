@@ -7,12 +7,14 @@ import warnings
 import numpy as np
 import pytest
 
-from meshtwin.constants import REFLECTANCE_BY_CLASS
+from meshtwin.constants import REFLECTANCE_BY_CLASS, VEHICLE_SIZE_M
 from meshtwin.data.site import Site
 from meshtwin.gps import enu_to_latlon
 from meshtwin.perception.base import Instance, PerceptionResult
+from meshtwin.reconstruct import completion
 from meshtwin.reconstruct.build import build_twin, identify_ue, point_reflector, ue_ray_gate_m
 from meshtwin.reconstruct.meshing import MeshingConfig
+from meshtwin.reconstruct.ue_direction import azimuth_extent, centre_azimuth, hidden_azimuth_ends
 from meshtwin.twin import TwinWarning
 
 
@@ -230,10 +232,30 @@ def test_the_ue_antenna_moves_onto_the_camera_ray_of_its_car(make_twin, tiny_ds)
     eye = moved.camera.pose.position_m
     car = next(o for o in moved.objects if o.object_id == moved.ue_object_id)
     d = car.points_m[:, :2].astype(np.float64) - eye[:2]
-    lo, hi = np.percentile(np.unwrap(np.arctan2(d[:, 1], d[:, 0])), [1, 99])
-    ray = np.array([np.cos((lo + hi) / 2), np.sin((lo + hi) / 2)])
+    az = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
+    fix = plain.ue_position_m
+    # the car's middle from its image extent, its class size, the street's axis (no track) and
+    # the image sides its mask shows cut
+    from meshtwin.perception.oracle import oracle_perception
+    from meshtwin.reconstruct.build import range_image
+
+    cam = moved.camera
+    per = oracle_perception(
+        tiny_ds.sidecar_paths[2], (cam.intrinsics.height_px, cam.intrinsics.width_px)
+    )
+    mask = per.instance_id == car.object_id
+    sides = completion.occluded_sides(mask, per.instance_id, range_image(per, cam), car.object_id)
+    street = completion.motion_axis(None, moved.bs)[0]
+    length, width, _ = VEHICLE_SIZE_M[car.class_name]
+    rng = np.linalg.norm(fix[:2] - eye[:2])
+    hidden = hidden_azimuth_ends(cam, fix, *sides)
+    ends = azimuth_extent(az, 1.0 / cam.intrinsics.fx_px)
+    middle = centre_azimuth(ends, rng, street, length, width, hidden)
+    lo, hi = np.percentile(az, [1, 99])
+    assert abs(middle - (lo + hi) / 2) < np.radians(3.0)
+    ray = np.array([np.cos(middle), np.sin(middle)])
     to_ue = moved.ue_position_m[:2] - eye[:2]
-    # on the ray through the middle of the car's image extent, at the GPS fix's range and height
+    # on the ray through the car's middle, at the GPS fix's range and height
     sin = (ray[0] * to_ue[1] - ray[1] * to_ue[0]) / (np.linalg.norm(ray) * np.linalg.norm(to_ue))
     assert abs(sin) < 1e-6 and ray @ to_ue > 0  # float64 GPS round trips: ~1e-9
     assert np.linalg.norm(to_ue) == pytest.approx(np.linalg.norm(plain.ue_position_m[:2] - eye[:2]))
