@@ -184,8 +184,10 @@ def test_results_validation_names_the_problem():
         validate_results(bad)
 
 
-def test_rerun_reuses_the_cached_data(tiny_run):
-    out, _, _ = tiny_run
+def test_rerun_reuses_the_cached_data(tiny_run, tmp_path):
+    out = tmp_path / "run"  # the tiny run's data, its kept stages left as they are
+    out.mkdir()
+    (out / "data").symlink_to(tiny_run[0] / "data", target_is_directory=True)
     stamp = {p: p.stat().st_mtime_ns for p in (out / "data").rglob("*.jpg")}
     cfg = _tiny_config(SCENES[:2], seeds=1, methods=("gps_los", "dt_point"))
     results = run_benchmark(cfg, out, log=lambda _: None)
