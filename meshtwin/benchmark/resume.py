@@ -147,6 +147,18 @@ class StageStore:
         self.log(f"stages: {name} loaded from {path}")
         return kept["value"]
 
+    def load_or_run(self, name: str, digest: str, compute: Callable[[], object]):
+        """Stage ``name``: its kept value, or ``compute()`` run and kept.
+
+        Returns (value, loaded): ``loaded`` is True where the kept value was used.
+        """
+        kept = self.load(name, digest)
+        if kept is not None:
+            return kept, True
+        value = compute()
+        self.save(name, digest, value)
+        return value, False
+
     def save(self, name: str, digest: str, value) -> Path | None:
         """Keep ``value`` as stage ``name`` (atomically; older versions of the stage removed).
 

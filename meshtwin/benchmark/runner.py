@@ -94,15 +94,14 @@ def run_benchmark(
             frame = any(m.twin == "mesh_frame" for m in methods)
             use_mesh = frame or any(m.twin == "mesh" for m in methods)
             name = "twins" + ("-mesh" if use_mesh else "") + ("-frame" if frame else "")
+
+            def twin_stage():
+                got = simulate_twins(data, cfg, use_mesh, wrap, log, frame=frame, cluster=cluster)
+                return got, time.perf_counter() - t0
+
             digest = run_digest(cfg, data, with_seeds=False)
-            kept = stages.load(name, digest)
-            if kept is None:
-                twins = simulate_twins(data, cfg, use_mesh, wrap, log, frame=frame, cluster=cluster)
-                seconds = time.perf_counter() - t0
-                stages.save(name, digest, (twins, seconds))
-            else:
-                twins, seconds = kept
-                resumed.append(name)
+            (twins, seconds), loaded = stages.load_or_run(name, digest, twin_stage)
+            resumed += [name] if loaded else []
             timings["twins_and_simulation"] = seconds
         else:
             timings["twins_and_simulation"] = time.perf_counter() - t0
@@ -112,13 +111,10 @@ def run_benchmark(
         digest = run_digest(cfg, data, with_seeds=True)
         ranked = []
         for m in methods:
-            kept = stages.load(f"method-{m.name}", digest)
-            if kept is None:
-                kept = run_method(m, ctx)
-                stages.save(f"method-{m.name}", digest, kept)
-            else:
-                resumed.append(f"method-{m.name}")
-            ranked.append(kept)
+            name = f"method-{m.name}"
+            got, loaded = stages.load_or_run(name, digest, lambda m=m: run_method(m, ctx))
+            resumed += [name] if loaded else []
+            ranked.append(got)
     ctx = dataclasses.replace(ctx, cluster=None)  # the cluster closed with the with-block
     timings["methods"] = sum(r.seconds_total for r in ranked)
 

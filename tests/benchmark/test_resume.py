@@ -130,3 +130,20 @@ def test_the_run_digest_names_settings_data_and_seeds_but_not_placement(tmp_path
     assert run_digest(cfg, _data(tmp_path, powers), with_seeds=False) != base
     (tmp_path / "synth31" / "fingerprint.json").write_text('{"scenario": {"seed": 2}}')
     assert run_digest(cfg, data, with_seeds=False) != base
+
+
+def test_load_or_run_computes_once_then_loads(store):
+    st, _ = store
+    calls = []
+
+    def compute():
+        calls.append(1)
+        return {"x": 3}
+
+    assert st.load_or_run("twins", "ab" * 32, compute) == ({"x": 3}, False)
+    assert st.load_or_run("twins", "ab" * 32, compute) == ({"x": 3}, True)
+    assert len(calls) == 1
+    assert (
+        dataclasses.replace(st, enabled=False).load_or_run("twins", "ab" * 32, compute)[1] is False
+    )
+    assert len(calls) == 2
