@@ -135,16 +135,26 @@ class CameraIntrinsics:
         return float(np.degrees(2.0 * np.arctan(self.height_px / 2.0 / self.fy_px)))
 
 
-def pixel_centres(intrinsics: CameraIntrinsics) -> NDArray:
-    """Continuous coordinates of every pixel centre.
+def pixel_centres(
+    intrinsics: CameraIntrinsics, rows: slice = slice(None), cols: slice = slice(None)
+) -> NDArray:
+    """Continuous coordinates of every pixel centre, or of those of a window of the image.
+
+    Parameters
+    ----------
+    intrinsics : CameraIntrinsics
+    rows, cols : slice
+        The window (default: the whole image); ``pixel_centres(k, rs, cs)`` equals
+        ``pixel_centres(k)[rs, cs]`` without forming the whole grid.
 
     Returns
     -------
-    ndarray, shape (height_px, width_px, 2)
+    ndarray, shape (height_px, width_px, 2), or the window's (h, w, 2)
         ``[i, j] = (j + 0.5, i + 0.5)``, i.e. (u, v) [px].
     """
-    v, u = np.mgrid[0 : intrinsics.height_px, 0 : intrinsics.width_px].astype(np.float64)
-    return np.stack([u + 0.5, v + 0.5], axis=-1)
+    v = np.arange(intrinsics.height_px, dtype=np.float64)[rows] + 0.5
+    u = np.arange(intrinsics.width_px, dtype=np.float64)[cols] + 0.5
+    return np.stack(np.broadcast_arrays(u[None, :], v[:, None]), axis=-1)
 
 
 def pixel_to_ray(uv_px: ArrayLike, intrinsics: CameraIntrinsics) -> NDArray:
@@ -197,9 +207,37 @@ def depth_to_points(
             f"depth_to_points(depth_m): expected shape {expected} (height, width), "
             f"got {depth.shape}"
         )
+    return pixels_to_points(pixel_centres(intrinsics), depth, intrinsics, kind)
+
+
+def pixels_to_points(
+    uv_px: ArrayLike, depth_m: ArrayLike, intrinsics: CameraIntrinsics, kind: str = "range"
+) -> NDArray:
+    """Back-project pixels with their depths into camera-frame 3-D points.
+
+    Parameters
+    ----------
+    uv_px : array_like, shape (..., 2)
+        Continuous pixel coordinates (u, v) [px].
+    depth_m : array_like, shape (...)
+        Depth of each pixel [m]; non-finite or non-positive values give NaN points.
+    intrinsics : CameraIntrinsics
+    kind : {"range", "z"}
+        As in :func:`depth_to_points`.
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+        Points in the camera frame [m].
+    """
     if kind not in ("range", "z"):
         raise ValueError(f"depth_to_points(kind): expected 'range' or 'z', got {kind!r}")
-    rays = pixel_to_ray(pixel_centres(intrinsics), intrinsics)
+    depth = np.asarray(depth_m, dtype=np.float64)
+    rays = pixel_to_ray(uv_px, intrinsics)
+    if rays.shape[:-1] != depth.shape:
+        raise ValueError(
+            f"pixels_to_points: {rays.shape[:-1]} pixels but depths of shape {depth.shape}"
+        )
     scale = depth if kind == "range" else depth / rays[..., 2]
     scale = np.where(np.isfinite(depth) & (depth > 0), scale, np.nan)
     return rays * scale[..., None]

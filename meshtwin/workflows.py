@@ -84,6 +84,9 @@ class BuildInputs:
         Provenance (dataset, index, image, backend).
     timings_s : dict
         Seconds spent loading and in perception.
+    ue_track_latlon_deg : ndarray, shape (k, 2), or None
+        A dataset sample's fixes, oldest first (the last is ``ue_latlon_deg``): the UE's
+        direction of motion for the twin builder; None for a single photo.
     """
 
     perception: PerceptionResult
@@ -91,6 +94,7 @@ class BuildInputs:
     ue_latlon_deg: NDArray
     source: dict
     timings_s: dict
+    ue_track_latlon_deg: NDArray | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -361,12 +365,9 @@ def _perceive_sample(
         "perception": backend if backend != "noisy" else f"noisy:{noise}",
         "site": ds.site.to_dict(),
     }
+    track = np.asarray(sample.ue_latlon_deg, dtype=np.float64).reshape(-1, 2)
     return BuildInputs(
-        result,
-        ds.site,
-        np.asarray(sample.ue_latlon_deg).reshape(-1, 2)[-1],
-        source,
-        {"load": t1 - t0, "perception": t2 - t1},
+        result, ds.site, track[-1], source, {"load": t1 - t0, "perception": t2 - t1}, track
     )
 
 
@@ -403,6 +404,7 @@ def build_and_save(
             inputs.ue_latlon_deg,
             meshing=meshing,
             source=inputs.source,
+            ue_track_latlon_deg=inputs.ue_track_latlon_deg,
         )
     t_build = time.perf_counter()
     twin.save(out_dir)

@@ -21,7 +21,11 @@ dataset's measured (noisy) powers. The built-in rows, top (best information) to 
 ``oracle``      the per-frame twin from oracle perception, simulated in mesh mode (Sionna RT),
                 ranked by its beam powers with the paths added incoherently (the benchmark's
                 ``mesh_combining``)
+``oracle+STEPS``  the oracle twin with completion steps (``site``: on a site twin of the
+                latest earlier frames; ``amodal``; ``ue_body``; ``ue_image``)
 ``noisy_mild``  the same from the ``noisy`` perception at the ``mild`` preset
+``noisy_mild+all``  every per-frame completion step (the benchmark's ``dt_mesh`` twin);
+                ``noisy_mild+site+all`` the same on a site twin of the latest earlier frames
 ``noisy_mild+all+coherent``  every completion step, the paths added coherently
 ``noisy_mild+all+hedged``  every completion step, the top 3 chosen for the expected DBA over
                 random path phases (:mod:`meshtwin.beams.decision`)
@@ -358,6 +362,7 @@ COMPLETION_STEPS = (
     ("+site+amodal+ue_body", True, {"completion": "amodal", "ue_body": True}),
     ("+ue_image", False, {"ue_from_image": True}),
     ("+amodal+ue_body+ue_image", False, _ALL),
+    ("+site+amodal+ue_body+ue_image", True, _ALL),
 )
 
 
@@ -389,6 +394,7 @@ for _suffix, _site, _fields in COMPLETION_STEPS:
     register_row(f"oracle{_suffix}")(_completion_row("oracle", _site, _fields))
 register_row("noisy_mild")(_completion_row("noisy", False, {}))
 register_row("noisy_mild+all")(_completion_row("noisy", False, _ALL))
+register_row("noisy_mild+site+all")(_completion_row("noisy", True, _ALL))
 register_row("noisy_mild+all+coherent")(_completion_row("noisy", False, _ALL, "coherent"))
 register_row("noisy_mild+all+hedged")(_completion_row("noisy", False, _ALL, ranking="hedged"))
 

@@ -18,6 +18,8 @@ __all__ = [
     "OneLineErrorParser",
     "cluster_config",
     "cluster_options",
+    "meshing_config",
+    "meshing_options",
     "non_negative_int",
     "onnx_model_options",
     "out_option",
@@ -142,6 +144,74 @@ def perception_options(
         "(depth, mask and class errors of increasing size; default mild)",
     )
     return parser
+
+
+def meshing_options(*, ue: bool = True) -> argparse.ArgumentParser:
+    """How objects become meshes: ``--mesh-method``, ``--solid``, ``--triangle-budget``,
+    ``--completion`` and, with ``ue``, ``--no-ue-body`` and ``--ue-at-gps``.
+
+    The defaults build the benchmark's ``dt_mesh`` twin (amodal completion, the UE's car, the
+    UE's direction from the image); :func:`meshing_config` turns the options into a
+    :class:`meshtwin.reconstruct.meshing.MeshingConfig`.
+    """
+    parser, group = _parent("meshing")
+    group.add_argument(
+        "--mesh-method",
+        choices=["grid", "box"],
+        default="grid",
+        help="grid: depth-grid meshes of the visible surfaces (default); box: upright boxes",
+    )
+    group.add_argument(
+        "--solid",
+        action="store_true",
+        help="extrude each surface into a closed solid by a class-prior thickness",
+    )
+    group.add_argument(
+        "--triangle-budget",
+        type=positive_int,
+        default=1500,
+        metavar="N",
+        help="maximum triangles per object mesh (default 1500)",
+    )
+    group.add_argument(
+        "--completion",
+        choices=["amodal", "visible"],
+        default="amodal",
+        help="amodal (default): vehicles as class-size boxes at full height, building facades "
+        "extended over hidden columns up to the roofline, trees as trunk and crown (the visible "
+        "meshes are kept beside them, meshes/NAME.visible.ply); visible: the visible surfaces "
+        "only",
+    )
+    if ue:
+        group.add_argument(
+            "--no-ue-body",
+            dest="ue_body",
+            action="store_false",
+            help="leave the UE's own car out of the radio scene (by default a car-sized box "
+            "stands below the UE antenna)",
+        )
+        group.add_argument(
+            "--ue-at-gps",
+            dest="ue_from_image",
+            action="store_false",
+            help="put the UE antenna at its GPS fix (by default it goes on the camera ray "
+            "through the middle of the UE's car in the image, at the GPS range)",
+        )
+    return parser
+
+
+def meshing_config(args: argparse.Namespace):
+    """The :class:`meshtwin.reconstruct.meshing.MeshingConfig` of :func:`meshing_options`."""
+    from meshtwin.reconstruct.meshing import MeshingConfig
+
+    return MeshingConfig(
+        method=args.mesh_method,
+        solid=args.solid,
+        triangle_budget=args.triangle_budget,
+        completion=args.completion,
+        ue_body=getattr(args, "ue_body", False),
+        ue_from_image=getattr(args, "ue_from_image", False),
+    )
 
 
 def simulator_options() -> argparse.ArgumentParser:

@@ -7,6 +7,8 @@ import sys
 
 from meshtwin.cli._common import (
     HelpFormatter,
+    meshing_config,
+    meshing_options,
     onnx_model_options,
     out_option,
     parse_latlon,
@@ -91,26 +93,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
             ),
             seed_option("seed of the noisy backend (default 0)", group="perception"),
             onnx_model_options(),
+            meshing_options(),
         ],
-    )
-    mesh = p.add_argument_group("meshing")
-    mesh.add_argument(
-        "--mesh-method",
-        choices=["grid", "box"],
-        default="grid",
-        help="grid: depth-grid meshes (default); box: upright boxes",
-    )
-    mesh.add_argument(
-        "--solid",
-        action="store_true",
-        help="extrude each surface into a closed solid by a class-prior thickness",
-    )
-    mesh.add_argument(
-        "--triangle-budget",
-        type=int,
-        default=1500,
-        metavar="N",
-        help="maximum triangles per object mesh (default 1500)",
     )
     site_twin = p.add_argument_group("site twin")
     site_twin.add_argument(
@@ -142,7 +126,6 @@ def run(args: argparse.Namespace) -> int:
     """Perceive, build and save the twin; print its summary and the time per stage."""
     import time
 
-    from meshtwin.reconstruct.meshing import MeshingConfig
     from meshtwin.workflows import build_and_save, perceive
 
     t0 = time.perf_counter()
@@ -158,9 +141,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         models=_models(args),
     )
-    config = MeshingConfig(
-        method=args.mesh_method, solid=args.solid, triangle_budget=args.triangle_budget
-    )
+    config = meshing_config(args)
     if args.site_twin:
         from meshtwin.sitetwin import build_and_save_with_site
 

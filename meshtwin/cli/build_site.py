@@ -6,6 +6,8 @@ import argparse
 
 from meshtwin.cli._common import (
     HelpFormatter,
+    meshing_config,
+    meshing_options,
     out_option,
     perception_options,
     seed_option,
@@ -55,6 +57,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                 "synthetic data, default) or noisy (oracle degraded by --noise)",
             ),
             seed_option("seed of the noisy backend (default 0)", group="perception"),
+            meshing_options(ue=False),
         ],
     )
     p.add_argument("dataset", metavar="DATASET_DIR", help="DeepSense-layout scenario folder")
@@ -104,7 +107,13 @@ def run(args: argparse.Namespace) -> int:
         raise BuildError(f"{args.dataset}: no site.json; give the site file with --site")
     rows = rows_before(ds.index, args.before, args.frames, args.latest)
     st = site_twin_for_dataset(
-        ds, rows, args.perception, args.noise, args.seed, quantile=args.quantile
+        ds,
+        rows,
+        args.perception,
+        args.noise,
+        args.seed,
+        quantile=args.quantile,
+        meshing=meshing_config(args),
     )
     st.save(args.out)
     s = st.summary()

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from meshtwin.camera import BSPose, Camera, in_image
+from meshtwin.camera import BSPose, Camera, in_image, pixels_to_points
 from meshtwin.constants import REFLECTANCE_BY_CLASS, UE_VEHICLE_CLASSES, VEHICLE_SIZE_M
 from meshtwin.gps import latlon_to_enu
 from meshtwin.materials import material_for_class
@@ -103,12 +103,23 @@ def object_points(perception: PerceptionResult, camera: Camera) -> dict[int, NDA
             f"perception is {perception.shape[1]}x{perception.shape[0]} px but the camera is "
             f"{camera.intrinsics.width_px}x{camera.intrinsics.height_px} px"
         )
-    pts = camera.depth_to_world(perception.depth_m, kind=perception.depth_kind)
-    ok = np.all(np.isfinite(pts), axis=-1)
+    depth, ids = perception.depth_m, perception.instance_id
+    rows, cols = np.nonzero((ids > 0) & np.isfinite(depth) & (depth > 0))
+    uv = np.stack([cols + 0.5, rows + 0.5], axis=-1)
+    cam = pixels_to_points(uv, depth[rows, cols], camera.intrinsics, perception.depth_kind)
+    pts = camera.camera_to_world(cam)
+    keep = np.all(np.isfinite(pts), axis=-1)
+    pts, pixel_ids = pts[keep], ids[rows, cols][keep]
+    # a stable sort keeps each instance's pixels in row-major order
+    order = np.argsort(pixel_ids, kind="stable")
+    sorted_ids = pixel_ids[order]
     out = {}
     for inst in perception.instances:
-        m = (perception.instance_id == inst.instance_id) & ok
-        out[inst.instance_id] = pts[m]
+        lo, hi = (
+            np.searchsorted(sorted_ids, inst.instance_id, side="left"),
+            np.searchsorted(sorted_ids, inst.instance_id, side="right"),
+        )
+        out[inst.instance_id] = pts[order[lo:hi]]
     return out
 
 

@@ -193,13 +193,16 @@ def occluded_sides(
     w = mask.shape[1]
     j0 = np.argmax(m, axis=1)
     j1 = w - 1 - np.argmax(m[:, ::-1], axis=1)
-    rng = np.where(np.isfinite(range_m) & (range_m > 0), range_m, np.inf)
+
+    def rng(r, c):  # range at the pixels (r, c); unknown counts as infinitely far
+        x = range_m[r, c]
+        return np.where(np.isfinite(x) & (x > 0), x, np.inf)
 
     def side(j, nb):
         at_border = (nb < 0) | (nb >= w)
         nbc = np.clip(nb, 0, w - 1)
         other = instance_id[rows, nbc] != own_id
-        nearer = rng[rows, nbc] < rng[rows, j] * (1.0 - NEARER_REL)
+        nearer = rng(rows, nbc) < rng(rows, j) * (1.0 - NEARER_REL)
         return float(np.mean(at_border | (other & nearer))) >= OCCLUDED_ROW_SHARE
 
     return side(j0, j0 - 1), side(j1, j1 + 1)

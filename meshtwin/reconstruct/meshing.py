@@ -184,12 +184,22 @@ def validate_mesh(vertices: NDArray, faces: NDArray, name: str) -> tuple[NDArray
         raise ValueError(f"mesh {name!r}: no non-degenerate faces")
     used, inverse = np.unique(f, return_inverse=True)
     v, f = v[used], inverse.reshape(-1, 3)
-    m = trimesh.Trimesh(v, f, process=False)
-    if not m.is_winding_consistent:
-        trimesh.repair.fix_winding(m)
-        v, f = np.asarray(m.vertices), np.asarray(m.faces, dtype=np.int64)
+    if not _directed_edges_unique(f):
+        m = trimesh.Trimesh(v, f, process=False)
+        if not m.is_winding_consistent:
+            trimesh.repair.fix_winding(m)
+            v, f = np.asarray(m.vertices), np.asarray(m.faces, dtype=np.int64)
     geo3.check_mesh(v, f, name)
     return v, f
+
+
+def _directed_edges_unique(faces: NDArray) -> bool:
+    """Whether no directed edge occurs twice in faces (m, 3): then every two faces that share an
+    edge run along it in opposite directions, i.e. the winding is consistent (a quick test that
+    spares building a trimesh for the common case; False says nothing)."""
+    e = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    key = e[:, 0] * (int(faces.max()) + 1) + e[:, 1]
+    return np.unique(key).size == key.size
 
 
 # --- grid triangulation -------------------------------------------------------------------------
@@ -283,10 +293,32 @@ def _smooth_log_range(range_m: NDArray, trusted: NDArray, sigma_px: float) -> ND
 
 
 def _crop(mask: NDArray, pad: int = 1) -> tuple[slice, slice]:
-    rows, cols = np.nonzero(mask)
-    r0, r1 = max(rows.min() - pad, 0), min(rows.max() + pad + 1, mask.shape[0])
-    c0, c1 = max(cols.min() - pad, 0), min(cols.max() + pad + 1, mask.shape[1])
+    """The bounding window of a non-empty mask (H, W), grown by ``pad`` pixels on each side."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    cols = np.flatnonzero(mask[rows[0] : rows[-1] + 1].any(axis=0))
+    r0, r1 = max(rows[0] - pad, 0), min(rows[-1] + pad + 1, mask.shape[0])
+    c0, c1 = max(cols[0] - pad, 0), min(cols[-1] + pad + 1, mask.shape[1])
     return slice(r0, r1), slice(c0, c1)
+
+
+def _depth_window(mask: NDArray, range_m: NDArray) -> tuple[slice, slice, NDArray] | None:
+    """The padded bounding window of a mask's pixels with depth, and those pixels in it.
+
+    Equals ``_crop(good)`` and ``good[_crop(good)]`` for ``good = mask & (range_m > 0)`` (finite),
+    computed on the mask's own window (1 px around it, which holds ``good``'s padded box) rather
+    than on the whole image. None when no pixel of the mask has depth.
+    """
+    if not mask.any():
+        return None
+    ws, wc = _crop(mask)
+    r = range_m[ws, wc]
+    good = mask[ws, wc] & np.isfinite(r) & (r > 0)
+    if not good.any():
+        return None
+    rr, cc = _crop(good)
+    rs = slice(ws.start + rr.start, ws.start + rr.stop)
+    cs = slice(wc.start + cc.start, wc.start + cc.stop)
+    return rs, cs, good[rr, cc]
 
 
 def _extrude(vertices, faces, eye_m, thickness_m):
@@ -402,13 +434,12 @@ def mesh_object(
     ReconstructedMesh or None
         None when the object has too few pixels with depth (the caller counts it as skipped).
     """
-    good = mask & np.isfinite(range_m) & (range_m > 0)
-    if good.sum() < config.min_pixels:
+    window = _depth_window(mask, range_m)
+    if window is None or window[2].sum() < config.min_pixels:
         return None
-    rs, cs = _crop(good)
-    sub = good[rs, cs]
+    rs, cs, sub = window
     rng = np.where(sub, range_m[rs, cs], np.nan)
-    centres = pixel_centres(camera.intrinsics)[rs, cs]
+    centres = pixel_centres(camera.intrinsics, rs, cs)
     rays = camera.pixel_to_world_ray(centres)
     eye = camera.pose.position_m
     pts = eye + rays * np.nan_to_num(rng)[..., None]

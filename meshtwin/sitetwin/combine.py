@@ -66,13 +66,19 @@ def dynamic_only(perception: PerceptionResult) -> PerceptionResult:
 def _on_parked(site_twin: SiteTwin, mask, rng) -> tuple[float, set[int]]:
     """Share of a mask's pixels on parked pixels at a matching range, and the static ids there."""
     st = site_twin.static
-    good = mask & np.isfinite(rng)
+    rows = np.flatnonzero(mask.any(axis=1))
+    if rows.size == 0:
+        return 0.0, set()
+    rs = slice(rows[0], rows[-1] + 1)  # the mask's bounding rows: what follows is pixelwise
+    rng_m, st_range_m = rng[rs], st.range_m[rs]
+    good = mask[rs] & np.isfinite(rng_m)
     n = int(good.sum())
     if n == 0:
         return 0.0, set()
     with np.errstate(invalid="ignore"):
-        hit = good & st.parked & (np.abs(rng - st.range_m) <= PARKED_RANGE_TOL * st.range_m)
-    ids = set(np.unique(st.instance_id[hit]).tolist()) - {0}
+        near = np.abs(rng_m - st_range_m) <= PARKED_RANGE_TOL * st_range_m
+        hit = good & st.parked[rs] & near
+    ids = set(np.unique(st.instance_id[rs][hit]).tolist()) - {0}
     return float(hit.sum()) / n, ids
 
 
@@ -115,6 +121,21 @@ def _check_look_ahead(site_twin: SiteTwin, sample_index: int | None, where: str)
         )
 
 
+def _frame_objects(site_twin: SiteTwin, frame: DigitalTwin, perception, rng, parked_overlap):
+    """The frame twin's objects to keep, the names of its vehicles that duplicate a parked one
+    (left out), and the ids of the parked vehicles under the UE (the UE's car replaces them)."""
+    dynamic, duplicates, under_ue = [], [], set()
+    for o in frame.objects:
+        share, ids = _on_parked(site_twin, perception.instance_id == o.object_id, rng)
+        if o.is_ue:
+            under_ue |= ids
+        elif o.class_name in VEHICLE_CLASSES and share >= parked_overlap:
+            duplicates.append(o.name)
+            continue
+        dynamic.append(o)
+    return dynamic, duplicates, under_ue
+
+
 def _renumber(objects: list[TwinObject], shift: int) -> list[TwinObject]:
     return [
         dataclasses.replace(
@@ -135,6 +156,7 @@ def twin_with_site(
     sample_index: int | None = None,
     parked_overlap: float = 0.5,
     where: str = "the site twin",
+    ue_track_latlon_deg: ArrayLike | None = None,
 ) -> DigitalTwin:
     """The digital twin of one frame: its vehicles, persons and UE on the site twin's static part.
 
@@ -158,6 +180,10 @@ def twin_with_site(
         Share of a frame vehicle's pixels on a parked vehicle that makes it a duplicate.
     where : str
         How messages name the site twin (e.g. its folder).
+    ue_track_latlon_deg : array_like, shape (k, 2), optional
+        The UE's recent fixes, oldest first (the last one is ``ue_latlon_deg``): the UE's
+        direction of motion for its body and its car's size on the image
+        (:func:`meshtwin.reconstruct.build.build_twin`).
 
     Returns
     -------
@@ -181,20 +207,18 @@ def twin_with_site(
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", TwinWarning)
         frame = build_twin(
-            dynamic_only(perception), site, ue_latlon_deg, meshing=meshing, source=source
+            dynamic_only(perception),
+            site,
+            ue_latlon_deg,
+            meshing=meshing,
+            source=source,
+            ue_track_latlon_deg=ue_track_latlon_deg,
         )
     t1 = time.perf_counter()
     rng = range_image(perception, site.camera)
-    dynamic, duplicates, under_ue = [], [], set()
-    for o in frame.objects:
-        mask = perception.instance_id == o.object_id
-        share, ids = _on_parked(site_twin, mask, rng)
-        if o.is_ue:
-            under_ue |= ids
-        elif o.class_name in VEHICLE_CLASSES and share >= parked_overlap:
-            duplicates.append(o.name)
-            continue
-        dynamic.append(o)
+    dynamic, duplicates, under_ue = _frame_objects(
+        site_twin, frame, perception, rng, parked_overlap
+    )
     gone = _parked_gone(site_twin, rng)
     static = [o for o in site_twin.twin.objects if o.object_id not in under_ue | gone]
     static_ids = {o.object_id for o in static}
@@ -246,25 +270,31 @@ def twin_for_sample_with_site(
     noise: str = "mild",
     seed=0,
     meshing=None,
+    *,
+    perceived: PerceptionResult | None = None,
 ) -> DigitalTwin:
     """:func:`twin_with_site` for one dataset row (oracle or noisy perception of its sidecars, as
-    :func:`meshtwin.workflows.twin_for_sample`); warnings are recorded in ``twin.info`` only.
+    :func:`meshtwin.workflows.twin_for_sample`, or ``perceived``: the row's perception already
+    run); warnings are recorded in ``twin.info`` only.
 
     Raises :class:`LookAheadError` if the site twin holds this row's sample or later ones.
     """
     from meshtwin.sitetwin.frames import perceive_rows
 
-    (per,) = perceive_rows(ds, [row], perception, noise, seed)
+    if perceived is None:
+        (perceived,) = perceive_rows(ds, [row], perception, noise, seed)
     index = int(ds.index[row])
+    track = np.asarray(ds.ue_latlon_deg[row]).reshape(-1, 2)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", TwinWarning)
         return twin_with_site(
             site_twin,
-            per,
+            perceived,
             ds.site,
-            np.asarray(ds.ue_latlon_deg[row]).reshape(-1, 2)[-1],
+            track[-1],
             meshing=meshing,
             sample_index=index,
+            ue_track_latlon_deg=track,
             source={
                 "dataset": str(ds.root),
                 "index": index,
@@ -309,6 +339,7 @@ def build_and_save_with_site(inputs, site_dir: str | os.PathLike[str], out_dir, 
             source=source,
             sample_index=inputs.source.get("index"),
             where=f"site twin {str(site_dir)!r}",
+            ue_track_latlon_deg=inputs.ue_track_latlon_deg,
         )
     t2 = time.perf_counter()
     twin.save(out_dir)

@@ -68,8 +68,10 @@ def test_the_json_has_the_documented_shape(ladder, capsys):
     assert names == [n for n in row_names() if n in names]  # ladder order
     expected = ["ceiling", "true_world", "true_world_incoherent", "oracle", "oracle+site"]
     expected += ["oracle+amodal", "oracle+amodal+ue_body", "oracle+site+amodal+ue_body"]
-    expected += ["oracle+ue_image", "oracle+amodal+ue_body+ue_image", "noisy_mild"]
-    expected += ["noisy_mild+all", "noisy_mild+all+coherent", "noisy_mild+all+hedged", "gps_los"]
+    expected += ["oracle+ue_image", "oracle+amodal+ue_body+ue_image"]
+    expected += ["oracle+site+amodal+ue_body+ue_image", "noisy_mild", "noisy_mild+all"]
+    expected += ["noisy_mild+site+all", "noisy_mild+all+coherent", "noisy_mild+all+hedged"]
+    expected += ["gps_los"]
     assert names == expected
     keys = {"name", "n", "dba", "top1", "p50_top1_db", "p95_top1_db", "dba_by_condition"}
     for r in record["rows"]:

@@ -105,3 +105,41 @@ def test_noise_presets_degrade_centroids_in_order(tiny_ds):
     }
     assert err["clean"] < 1e-6
     assert err["clean"] < err["mild"] < err["harsh"], err
+
+
+def _benchmark_meshing():
+    from meshtwin.benchmark.protocol import BenchmarkConfig
+    from meshtwin.benchmark.twins import meshing_config
+
+    return meshing_config(BenchmarkConfig(scenarios=()))
+
+
+@pytest.mark.parametrize(
+    ("flags", "fields"),
+    [
+        ([], None),  # the default is the benchmark's dt_mesh twin
+        (["--completion", "visible", "--no-ue-body", "--ue-at-gps"], {}),
+        (["--no-ue-body"], {"completion": "amodal", "ue_from_image": True}),
+    ],
+)
+def test_build_makes_the_twin_the_library_makes(tiny_dataset, tiny_ds, tmp_path, flags, fields):
+    # the command's twin equals twin_for_sample's with the same meshing, UE track included
+    from meshtwin.reconstruct.meshing import MeshingConfig
+    from meshtwin.twin import DigitalTwin
+    from meshtwin.workflows import twin_for_sample
+
+    out = tmp_path / "twin"
+    assert main(["build", str(tiny_dataset), "--index", "2", "--out", str(out), *flags]) == 0
+    got = DigitalTwin.load(out)
+    row = int(np.nonzero(tiny_ds.index == 2)[0][0])
+    meshing = _benchmark_meshing() if fields is None else MeshingConfig(**fields)
+    want = twin_for_sample(tiny_ds, row, meshing=meshing)
+    np.testing.assert_allclose(got.ue_position_m, want.ue_position_m, atol=1e-9)
+    assert [o.name for o in got.objects] == [o.name for o in want.objects]
+    assert [o.ue_body for o in got.objects] == [o.ue_body for o in want.objects]
+    assert any(o.ue_body for o in got.objects) == meshing.ue_body
+    for a, b in zip(got.objects, want.objects, strict=True):
+        assert (a.mesh is None) == (b.mesh is None)
+        if a.mesh is not None:
+            assert a.mesh.method == b.mesh.method
+            np.testing.assert_allclose(a.mesh.vertices_m, b.mesh.vertices_m, atol=1e-4)

@@ -138,3 +138,32 @@ def test_completion_and_the_ue_body_on_a_site_twin(tiny_ds):
     names = [o.name for o in twin.objects]
     assert len(names) == len(set(names))
     assert sum(bool(getattr(o, "ue_body", False)) for o in twin.objects) <= 1
+
+
+def test_the_ue_and_its_car_on_a_site_twin_are_the_per_frame_twins(tiny_ds):
+    # the frame's dynamic part is built like the per-frame twin, from the UE's GPS track too:
+    # same UE antenna, same UE body (oriented along the track), whatever the static part holds
+    from meshtwin.gps import latlon_to_enu
+    from meshtwin.reconstruct.build import build_twin
+
+    meshing = MeshingConfig(completion="amodal", ue_body=True, ue_from_image=True)
+    rows = rows_before(tiny_ds.index, int(tiny_ds.index[2]))
+    site = site_twin_for_dataset(tiny_ds, rows, meshing=meshing)
+    per = perceive_rows(tiny_ds, [2])[0]
+    ref = tiny_ds.site.bs_latlon_deg
+    fix = np.asarray(tiny_ds.ue_latlon_deg[2]).reshape(-1, 2)[-1]
+    e, n, _ = latlon_to_enu(fix[0], fix[1], ref[0], ref[1])
+    lat, lon, _ = enu_to_latlon([e - 4.0, n - 3.0], ref[0], ref[1])  # 5 m back: heading NE
+    earlier = [float(lat), float(lon)]
+    track = np.array([earlier, fix])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TwinWarning)
+        got = twin_with_site(
+            site, per, tiny_ds.site, fix, meshing=meshing, ue_track_latlon_deg=track
+        )
+        want = build_twin(per, tiny_ds.site, fix, meshing=meshing, ue_track_latlon_deg=track)
+    np.testing.assert_array_equal(got.ue_position_m, want.ue_position_m)
+    (body,) = [o for o in got.objects if o.ue_body]
+    (same,) = [o for o in want.objects if o.ue_body]
+    np.testing.assert_array_equal(body.mesh.vertices_m, same.mesh.vertices_m)
+    assert got.info["completion"]["ue_body"]["axis_rule"] == "gps"
