@@ -87,6 +87,7 @@ def _simulate_rows(
     perception: str,
     noise: str,
     seed: int,
+    meshing=None,
 ) -> tuple[list[tuple[int, DigitalTwin]], list[SimulationResult], list[dict]]:
     """Twins of the rows and their simulations; rows whose UE is inside a mesh are skipped."""
     from meshtwin.propagation.sionna_mesh import UEInsideMeshError
@@ -95,7 +96,7 @@ def _simulate_rows(
     l2, l1 = ds.site.l2, ds.site.l1
     twins, sims, skipped = [], [], []
     for r in rows:
-        twin = twin_for_sample(ds, int(r), perception, noise, seed)
+        twin = twin_for_sample(ds, int(r), perception, noise, seed, meshing)
         try:
             sims.append(make_simulator(mode, twin, l2, l1, max_depth)())
             twins.append((int(r), twin))
@@ -191,6 +192,7 @@ def fit_adaptation(
     perception: str = "oracle",
     noise: str = "mild",
     seed: int = 0,
+    meshing=None,
 ) -> AdaptationRun:
     """Fit the linear map M or the radio materials on calibration samples of a dataset.
 
@@ -226,6 +228,9 @@ def fit_adaptation(
         Noise preset of the ``noisy`` perception: ``"clean"``, ``"mild"`` or ``"harsh"``.
     seed : int
         Seed of the sample draw, the perception noise and the fit.
+    meshing : meshtwin.reconstruct.meshing.MeshingConfig, optional
+        How the calibration twins are meshed (default: the builder's, visible surfaces; the
+        command line passes the benchmark's ``dt_mesh`` meshing unless told otherwise).
 
     Returns
     -------
@@ -252,7 +257,9 @@ def fit_adaptation(
     if method not in ("linear", "materials"):
         raise ValueError(f"method {method!r}: use linear or materials")
     rows = _calibration_rows(ds, calibration, seed)
-    twins, sims, skipped = _simulate_rows(ds, rows, mode, max_depth, perception, noise, seed)
+    twins, sims, skipped = _simulate_rows(
+        ds, rows, mode, max_depth, perception, noise, seed, meshing
+    )
     used = np.array([r for r, _ in twins], dtype=int)
     out = Path(out_dir)
     with staged_folder(out) as stage:  # nothing left behind if the fit fails
@@ -262,6 +269,7 @@ def fit_adaptation(
             "skipped": skipped,
             "mode": mode,
             "method": method,
+            "meshing": None if meshing is None else dataclasses.asdict(meshing),
         }
         before = after = None
         if method == "linear":

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import textwrap
 import time
 from collections.abc import Iterator, Sequence
 
@@ -56,9 +57,13 @@ class OneLineErrorParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: {message} (see '{self.prog} --help')\n")
 
 
-def _parent(title: str | None = None) -> tuple[argparse.ArgumentParser, argparse._ActionsContainer]:
+def _parent(
+    title: str | None = None, description: str | None = None
+) -> tuple[argparse.ArgumentParser, argparse._ActionsContainer]:
     parser = argparse.ArgumentParser(add_help=False)
-    return parser, (parser.add_argument_group(title) if title else parser)
+    if description:  # the help formatter prints descriptions as they are: wrap them here
+        description = textwrap.fill(description, width=76)
+    return parser, (parser.add_argument_group(title, description) if title else parser)
 
 
 def parse_latlon(text: str) -> tuple[float, float]:
@@ -146,15 +151,16 @@ def perception_options(
     return parser
 
 
-def meshing_options(*, ue: bool = True) -> argparse.ArgumentParser:
+def meshing_options(*, ue: bool = True, description: str | None = None) -> argparse.ArgumentParser:
     """How objects become meshes: ``--mesh-method``, ``--solid``, ``--triangle-budget``,
     ``--completion`` and, with ``ue``, ``--no-ue-body`` and ``--ue-at-gps``.
 
     The defaults build the benchmark's ``dt_mesh`` twin (amodal completion, the UE's car, the
     UE's direction from the image); :func:`meshing_config` turns the options into a
-    :class:`meshtwin.reconstruct.meshing.MeshingConfig`.
+    :class:`meshtwin.reconstruct.meshing.MeshingConfig`. ``description`` heads the group in
+    ``--help``.
     """
-    parser, group = _parent("meshing")
+    parser, group = _parent("meshing", description)
     group.add_argument(
         "--mesh-method",
         choices=["grid", "box"],

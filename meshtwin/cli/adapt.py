@@ -8,6 +8,8 @@ from typing import TYPE_CHECKING
 
 from meshtwin.cli._common import (
     HelpFormatter,
+    meshing_config,
+    meshing_options,
     out_option,
     perception_options,
     positive_int,
@@ -66,6 +68,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                 "synthetic data: oracle (exact, default) or noisy (degraded by --noise)",
             ),
             seed_option("seed of the sample draw, the perception noise and the fit (default 0)"),
+            meshing_options(
+                description="how the calibration twins are meshed in --mode mesh (default: the "
+                "benchmark's DT-mesh twin); --mode point uses the paper's twin (visible "
+                "surfaces, the UE at its GPS fix), as the benchmark's DT point rows do"
+            ),
         ],
     )
     p.add_argument("dataset", metavar="DATASET_DIR", help="DeepSense-layout scenario folder")
@@ -154,6 +161,7 @@ def run(args: argparse.Namespace) -> int:
         perception=args.perception,
         noise=args.noise,
         seed=args.seed,
+        meshing=meshing_config(args) if args.mode == "mesh" else None,
     )
     print(f"meshtwin adapt: {_report(fitted)}")
     if fitted.skipped:

@@ -98,6 +98,9 @@ def test_adapt_materials_runs_and_reports(tiny_dataset, tmp_path, capsys):
     report = json.loads((out / "materials.json").read_text())
     assert len(report["loss_curve_db2"]) == 2 and "building" in report["fitted"]
     assert (out / "loss_curve.png").is_file()
+    # mesh mode fits on the benchmark's DT-mesh twins unless told otherwise
+    meshing = json.loads((out / "summary.json").read_text())["meshing"]
+    assert meshing["completion"] == "amodal" and meshing["ue_body"] and meshing["ue_from_image"]
 
 
 def test_adapt_linear_on_enough_samples(tmp_path, capsys):
@@ -131,6 +134,7 @@ def test_adapt_linear_on_enough_samples(tmp_path, capsys):
     assert "linear map (ridge) on 12 samples" in capsys.readouterr().out
     summary = json.loads((out / "summary.json").read_text())
     assert summary["fit"]["loss_final"] < summary["fit"]["loss_identity"]
+    assert summary["meshing"] is None  # point mode: the paper's twin
     assert (out / "adaptation.npz").is_file() and (out / "example_profiles.png").is_file()
     beams = tmp_path / "ad_beams"
     argv[argv.index("ridge")] = "beams"
