@@ -14,7 +14,7 @@ name carries a digest (:func:`run_digest`) of
 - the data: each scenario folder's ``fingerprint.json``, the test and calibration samples and the
   bytes of their measured powers;
 - the code: the bytes of every ``.py`` file of the ``meshtwin`` package and the versions of the
-  numerical packages below it (:data:`DEPENDENCIES`).
+  numerical packages below it (:data:`DEPENDENCIES`), read when the run starts.
 
 Any change gives another digest, so the kept file is ignored (and replaced when the stage is
 written again). A kept file that cannot be read (truncated by a killed run, another format) is
@@ -80,7 +80,7 @@ def code_digest(package_root: str | os.PathLike[str] | None = None) -> str:
     return h.hexdigest()
 
 
-def run_digest(cfg, data, *, with_seeds: bool) -> str:
+def run_digest(cfg, data, *, with_seeds: bool, code: str | None = None) -> str:
     """SHA-256 (hex) naming what a stage of this run computes (see the module docstring).
 
     Parameters
@@ -89,6 +89,10 @@ def run_digest(cfg, data, *, with_seeds: bool) -> str:
     data : BenchmarkData
     with_seeds : bool
         Include ``cfg.seeds`` (the method stages; the twin stage does not depend on it).
+    code : str, optional
+        :func:`code_digest` taken when the run started (default: taken now). A run takes hours:
+        sources edited meanwhile are not what its imported code computes with, so the runner
+        takes the digest once, at its start.
     """
     settings = dataclasses.asdict(cfg)
     for name in _NEUTRAL_FIELDS + (() if with_seeds else ("seeds",)):
@@ -101,7 +105,7 @@ def run_digest(cfg, data, *, with_seeds: bool) -> str:
         h.update(fp.read_bytes() if fp.is_file() else b"no fingerprint")
     h.update(json.dumps([list(k) for k in data.test_keys + data.cal_keys]).encode())
     h.update(data.powers_test.tobytes() + data.powers_cal.tobytes())
-    h.update(code_digest().encode())
+    h.update((code or code_digest()).encode())
     return h.hexdigest()
 
 

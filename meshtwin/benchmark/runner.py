@@ -22,7 +22,7 @@ from meshtwin.benchmark.methods import (
 from meshtwin.benchmark.protocol import BenchmarkConfig, prepare_data
 from meshtwin.benchmark.realism import scenario_realism
 from meshtwin.benchmark.results import Results
-from meshtwin.benchmark.resume import STAGE_DIR, StageStore, run_digest
+from meshtwin.benchmark.resume import STAGE_DIR, StageStore, code_digest, run_digest
 from meshtwin.benchmark.scoring import dba_by_condition, score_methods
 from meshtwin.benchmark.twins import TwinPredictions, mesh_sim_config, simulate_twins
 from meshtwin.parallel import open_cluster
@@ -79,6 +79,7 @@ def run_benchmark(
     out = Path(out)
     t_start = time.perf_counter()
     timings: dict[str, float] = {}
+    code = code_digest()  # the code this run imports, before anyone can edit it
 
     with open_cluster(cfg.cluster_config(), log) as cluster:
         t0 = time.perf_counter()
@@ -99,7 +100,7 @@ def run_benchmark(
                 got = simulate_twins(data, cfg, use_mesh, wrap, log, frame=frame, cluster=cluster)
                 return got, time.perf_counter() - t0
 
-            digest = run_digest(cfg, data, with_seeds=False)
+            digest = run_digest(cfg, data, with_seeds=False, code=code)
             (twins, seconds), loaded = stages.load_or_run(name, digest, twin_stage)
             resumed += [name] if loaded else []
             timings["twins_and_simulation"] = seconds
@@ -108,7 +109,7 @@ def run_benchmark(
 
         out.mkdir(parents=True, exist_ok=True)
         ctx = MethodContext(cfg, data, twins, out, log, wrap, cluster=cluster)
-        digest = run_digest(cfg, data, with_seeds=True)
+        digest = run_digest(cfg, data, with_seeds=True, code=code)
         ranked = []
         for m in methods:
             name = f"method-{m.name}"

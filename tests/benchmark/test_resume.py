@@ -130,6 +130,10 @@ def test_the_run_digest_names_settings_data_and_seeds_but_not_placement(tmp_path
     assert run_digest(cfg, _data(tmp_path, powers), with_seeds=False) != base
     (tmp_path / "synth31" / "fingerprint.json").write_text('{"scenario": {"seed": 2}}')
     assert run_digest(cfg, data, with_seeds=False) != base
+    # the code digest taken at a run's start names the code, whatever changes on disk later
+    changed = run_digest(cfg, data, with_seeds=False)
+    assert run_digest(cfg, data, with_seeds=False, code=code_digest()) == changed
+    assert run_digest(cfg, data, with_seeds=False, code="0" * 64) != changed
 
 
 def test_load_or_run_computes_once_then_loads(store):
