@@ -197,14 +197,15 @@ def ue_on_camera_ray(
     if len(d) == 0:
         return fix
     azimuth = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
-    lo, hi = np.percentile(azimuth, [UE_EXTENT_PERCENTILE, 100 - UE_EXTENT_PERCENTILE])
-    middle = (lo + hi) / 2
     rng = float(np.linalg.norm(fix[:2] - eye[:2]))
     if car_size_m is not None and car_axis is not None:
         if column_rad is None:
             raise ValueError("ue_on_camera_ray: car_size_m needs column_rad, a pixel's width")
         ends = azimuth_extent(azimuth, column_rad)
         middle = centre_azimuth(ends, rng, car_axis, *car_size_m, hidden=hidden_ends)
+    else:
+        lo, hi = np.percentile(azimuth, [UE_EXTENT_PERCENTILE, 100 - UE_EXTENT_PERCENTILE])
+        middle = (lo + hi) / 2
     ray = np.array([np.cos(middle), np.sin(middle)])
     xy = eye[:2] + ray * rng
     return np.array([xy[0], xy[1], fix[2]])
