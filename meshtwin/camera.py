@@ -475,6 +475,13 @@ class Camera:
         """Project ENU points (..., 3) to pixel coordinates (..., 2) and an in-front mask (...)."""
         return camera_to_pixel(self.world_to_camera(points_world), self.intrinsics)
 
+    def moves_right(self, point_m: ArrayLike, step_m: ArrayLike) -> bool:
+        """Whether a step from an ENU point (3,) [m] by ``step_m`` (3,) [m] moves its image to the
+        right (growing u); False when either end is not in front of the camera."""
+        p = np.asarray(point_m, dtype=np.float64)
+        uv, front = self.project(np.stack([p, p + np.asarray(step_m, dtype=np.float64)]))
+        return bool(np.all(front)) and bool(uv[1, 0] > uv[0, 0])
+
     def pixel_to_world_ray(self, uv_px: ArrayLike) -> NDArray:
         """Unit ray directions in ENU (..., 3) through pixel coordinates (..., 2)."""
         return pixel_to_ray(uv_px, self.intrinsics) @ self.pose.rotation.T

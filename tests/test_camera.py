@@ -188,3 +188,12 @@ def test_bad_poses():
         CameraPose(np.zeros(3), 0.0, tilt_deg=120.0)
     with pytest.raises(ValueError, match="heading_deg"):
         BSPose(np.zeros(3), float("nan"))
+
+
+def test_a_step_to_the_image_right_is_found():
+    # BS facing north (heading 0): east is to the right of the image, west to the left
+    cam = Camera.on_bs(BSPose([0.0, 0.0, 5.0], heading_deg=0.0), K)
+    ahead = [0.0, 20.0, 1.0]
+    assert cam.moves_right(ahead, [1.0, 0.0, 0.0])
+    assert not cam.moves_right(ahead, [-1.0, 0.0, 0.0])
+    assert not cam.moves_right([0.0, -20.0, 1.0], [1.0, 0.0, 0.0])  # behind the camera

@@ -258,8 +258,7 @@ def vehicle_box(
         mid = float(np.median(pu))
         u_lo, u_hi = mid - VEHICLE_MAX_SCALE * length / 2, mid + VEHICLE_MAX_SCALE * length / 2
     missing = max(length - (u_hi - u_lo), 0.0)
-    uv, front = camera.project(np.stack([centre, centre + np.array([u[0], u[1], 0.0])]))
-    plus_right = bool(np.all(front)) and uv[1, 0] > uv[0, 0]
+    plus_right = camera.moves_right(centre, [u[0], u[1], 0.0])
     occ_plus, occ_minus = (occluded[1], occluded[0]) if plus_right else occluded
     share = 1.0 if occ_plus and not occ_minus else 0.0 if occ_minus and not occ_plus else 0.5
     u_lo, u_hi = u_lo - missing * (1.0 - share), u_hi + missing * share

@@ -218,14 +218,10 @@ def hidden_azimuth_ends(
     -------
     (bool, bool)
         Whether its low- and high-azimuth end is cut: azimuths grow to the left of the image
-        (counter-clockwise seen from above), found by projecting two points on either side.
+        (counter-clockwise seen from above), found by projecting a small step of growing azimuth.
     """
     p = np.asarray(point_m, dtype=np.float64)
-    eye = camera.pose.position_m
-    d = p[:2] - eye[:2]
-    a = np.arctan2(d[1], d[0]) + np.array([-1e-3, 1e-3])
-    r = float(np.linalg.norm(d))
-    probe = np.stack([eye[0] + r * np.cos(a), eye[1] + r * np.sin(a), np.full(2, p[2])], axis=1)
-    uv, front = camera.project(probe)
-    high_right = bool(np.all(front)) and uv[1, 0] > uv[0, 0]
+    d = p[:2] - camera.pose.position_m[:2]
+    step = 1e-3 * np.array([-d[1], d[0], 0.0])  # 1 mrad of growing azimuth at the point's range
+    high_right = camera.moves_right(p, step)
     return (bool(left), bool(right)) if high_right else (bool(right), bool(left))
