@@ -68,8 +68,9 @@ def test_build_a_twin_from_one_photo(tmp_path, capsys):
     assert main(argv) == 0, capsys.readouterr().err
     d = json.loads((out / "twin.json").read_text())
     assert d["info"]["perception"] == "onnx"
-    (obj,) = d["objects"]
+    (obj,) = [o for o in d["objects"] if not o["ue_body"]]
     assert obj["class"] == "car" and obj["is_ue"] and d["ue"]["seen"]
+    assert sum(o["ue_body"] for o in d["objects"]) == 1  # the UE's car below its antenna
     # wrong model: the detector file given as the depth model
     argv[argv.index("--depth-model") + 1] = str(det)
     assert main(argv) == 2
