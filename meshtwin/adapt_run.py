@@ -229,8 +229,7 @@ def fit_adaptation(
     seed : int
         Seed of the sample draw, the perception noise and the fit.
     meshing : meshtwin.reconstruct.meshing.MeshingConfig, optional
-        How the calibration twins are meshed (default: the builder's, visible surfaces; the
-        command line passes the benchmark's ``dt_mesh`` meshing unless told otherwise).
+        The calibration twins' meshing (default the builder's; ``meshtwin adapt``: dt_mesh's).
 
     Returns
     -------
