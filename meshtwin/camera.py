@@ -231,7 +231,7 @@ def pixels_to_points(
         Points in the camera frame [m].
     """
     if kind not in ("range", "z"):
-        raise ValueError(f"depth_to_points(kind): expected 'range' or 'z', got {kind!r}")
+        raise ValueError(f"kind (of the depth): expected 'range' or 'z', got {kind!r}")
     depth = np.asarray(depth_m, dtype=np.float64)
     rays = pixel_to_ray(uv_px, intrinsics)
     if rays.shape[:-1] != depth.shape:
