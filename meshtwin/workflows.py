@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from PIL import Image, UnidentifiedImageError
 
 from meshtwin.data.site import Site, load_site
@@ -423,6 +423,7 @@ def twin_for_sample(
     meshing=None,
     *,
     perceived: PerceptionResult | None = None,
+    ue_fix_latlon_deg: ArrayLike | None = None,
 ):
     """Build the twin of one dataset row (synthetic data: oracle or noisy perception).
 
@@ -443,6 +444,9 @@ def twin_for_sample(
     perceived : PerceptionResult, optional
         The row's perception already run (:func:`sample_perception` with the same arguments),
         to build several twins of one sample without perceiving it again.
+    ue_fix_latlon_deg : array_like, shape (2,), optional
+        A UE GPS fix (latitude, longitude) [deg] in place of the row's own fixes (e.g. the true
+        position, to measure what the GPS error costs the twin).
 
     Returns
     -------
@@ -457,14 +461,17 @@ def twin_for_sample(
     per = perceived
     if per is None:
         per = sample_perception(ds, row, perception, noise, seed)
+    track = np.asarray(ds.ue_latlon_deg[row], dtype=np.float64).reshape(-1, 2)
+    if ue_fix_latlon_deg is not None:
+        track = np.asarray(ue_fix_latlon_deg, dtype=np.float64).reshape(1, 2)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", TwinWarning)
         twin = build_twin(
             per,
             site,
-            np.asarray(ds.ue_latlon_deg[row]).reshape(-1, 2)[-1],
+            track[-1],
             meshing=meshing,
-            ue_track_latlon_deg=np.asarray(ds.ue_latlon_deg[row]).reshape(-1, 2),
+            ue_track_latlon_deg=track,
             source={
                 "dataset": str(ds.root),
                 "index": int(ds.index[row]),

@@ -29,7 +29,12 @@ dataset's measured (noisy) powers. The built-in rows, top (best information) to 
 ``noisy_mild+all+coherent``  every completion step, the paths added coherently
 ``noisy_mild+all+hedged``  every completion step, the top 3 chosen for the expected DBA over
                 random path phases (:mod:`meshtwin.beams.decision`)
+``noisy_mild+all+exact_gps``  every completion step, built from the TRUE UE position as an
+                error-free GPS fix: a diagnosis row (what the GPS error and the UE identification
+                it drives cost the twin), not a method
 ``gps_los``     GPS-LoS, a reference that needs no twin
+``gps_los_exact``  GPS-LoS from the true UE position: what steering at the line of sight alone
+                reaches (a diagnosis row)
 ==============  =================================================================================
 
 Mesh-mode fallback (as :mod:`meshtwin.benchmark.twins`): where the mesh mode cannot run (the UE
@@ -79,7 +84,7 @@ from meshtwin.benchmark.fidelity_truth import (
     true_world_powers,
     true_world_scenario,
 )
-from meshtwin.benchmark.fidelity_twins import mesh_twin_rankings
+from meshtwin.benchmark.fidelity_twins import exact_fix_latlon_deg, mesh_twin_rankings
 
 __all__ = [
     "CONDITIONS",
@@ -372,6 +377,7 @@ def _completion_row(
     fields: dict,
     combining: str | None = None,
     ranking: str | None = None,
+    exact_gps: bool = False,
 ):
     def row(ctx: FidelityContext, rows: NDArray) -> NDArray:
         noise = ctx.settings.noise
@@ -382,6 +388,7 @@ def _completion_row(
             perception,
             noise,
             site=site,
+            exact_gps=exact_gps,
             meshing=meshing,
             combining=combining,
             ranking=ranking,
@@ -397,6 +404,7 @@ register_row("noisy_mild+all")(_completion_row("noisy", False, _ALL))
 register_row("noisy_mild+site+all")(_completion_row("noisy", True, _ALL))
 register_row("noisy_mild+all+coherent")(_completion_row("noisy", False, _ALL, "coherent"))
 register_row("noisy_mild+all+hedged")(_completion_row("noisy", False, _ALL, ranking="hedged"))
+register_row("noisy_mild+all+exact_gps")(_completion_row("noisy", False, _ALL, exact_gps=True))
 
 
 @register_row("gps_los")
@@ -405,6 +413,15 @@ def _gps_los(ctx: FidelityContext, rows: NDArray) -> NDArray:
 
     site = ctx.ds.site
     fixes = np.stack([np.asarray(ctx.ds.ue_latlon_deg[r]).reshape(-1, 2)[-1] for r in rows])
+    return gps_los_ranking(ue_azimuth_deg(fixes, site.bs_latlon_deg, site.bs), site.l2)
+
+
+@register_row("gps_los_exact")
+def _gps_los_exact(ctx: FidelityContext, rows: NDArray) -> NDArray:
+    from meshtwin.baselines.gps_los import gps_los_ranking, ue_azimuth_deg
+
+    site = ctx.ds.site
+    fixes = np.stack([exact_fix_latlon_deg(ctx, r) for r in rows])
     return gps_los_ranking(ue_azimuth_deg(fixes, site.bs_latlon_deg, site.bs), site.l2)
 
 

@@ -10,11 +10,21 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["SITE_TWIN_FRAMES", "mesh_twin_rankings"]
+__all__ = ["SITE_TWIN_FRAMES", "exact_fix_latlon_deg", "mesh_twin_rankings"]
 
 
 #: Frames a site-twin row fuses per sample: the latest rows recorded before the sample.
 SITE_TWIN_FRAMES = 30
+
+
+def exact_fix_latlon_deg(ctx, row: int) -> NDArray:
+    """The row's TRUE UE position (sidecar ``ue_position_m``) as a GPS fix (latitude, longitude)
+    [deg], shape (2,): an error-free GPS, for the ladder's diagnosis rows only."""
+    from meshtwin.gps import enu_to_latlon
+
+    enu = np.asarray(ctx.sidecars[int(row)]["ue_position_m"], dtype=np.float64)[:2]
+    lat, lon, _ = enu_to_latlon(enu, *ctx.ds.site.bs_latlon_deg)
+    return np.array([float(lat), float(lon)])
 
 
 def _frame_twin(ctx, row: int, perception: str, noise: str, meshing=None):
@@ -22,6 +32,17 @@ def _frame_twin(ctx, row: int, perception: str, noise: str, meshing=None):
     from meshtwin.workflows import twin_for_sample
 
     return twin_for_sample(ctx.ds, row, perception, noise, ctx.settings.seed, meshing=meshing)
+
+
+def _exact_gps_twin(ctx, row: int, perception: str, noise: str, meshing=None):
+    """The per-frame twin of one row built from an error-free GPS fix."""
+    from meshtwin.workflows import twin_for_sample
+
+    fix = exact_fix_latlon_deg(ctx, row)
+    seed = ctx.settings.seed
+    return twin_for_sample(
+        ctx.ds, row, perception, noise, seed, meshing=meshing, ue_fix_latlon_deg=fix
+    )
 
 
 def _site_frame_twin(ctx, row: int, perception: str, noise: str, meshing=None):
@@ -52,13 +73,15 @@ def mesh_twin_rankings(
     noise: str = "mild",
     *,
     site: bool = False,
+    exact_gps: bool = False,
     meshing=None,
     combining: str | None = None,
     ranking: str | None = None,
 ) -> NDArray:
     """Beams of each row's twin ranked by its mesh-mode beam powers (point-mode fallback).
 
-    ``site``: build the twin on a site twin of earlier frames; ``meshing``: a
+    ``site``: build the twin on a site twin of earlier frames; ``exact_gps``: build it from the
+    true UE position instead of the GPS fix (a diagnosis: what the GPS error costs); ``meshing``: a
     :class:`~meshtwin.reconstruct.meshing.MeshingConfig` (completion steps); ``combining``: how
     the paths add up (default the benchmark's ``mesh_combining``); ``ranking``: one of
     :data:`~meshtwin.benchmark.twins.ALTERNATIVE_RANKINGS` instead of the beam powers' order."""
@@ -66,7 +89,9 @@ def mesh_twin_rankings(
 
     l2, l1 = ctx.ds.site.l2, ctx.ds.site.l1
     sim_cfg = ctx.mesh_sim_config(combining)
-    make = _site_frame_twin if site else _frame_twin
+    if site and exact_gps:
+        raise ValueError("mesh_twin_rankings: site and exact_gps do not combine")
+    make = _site_frame_twin if site else _exact_gps_twin if exact_gps else _frame_twin
     flags = {"ue_inside_mesh": 0, "no_paths": 0}
     out = []
     for r in rows:

@@ -71,7 +71,7 @@ def test_the_json_has_the_documented_shape(ladder, capsys):
     expected += ["oracle+ue_image", "oracle+amodal+ue_body+ue_image"]
     expected += ["oracle+site+amodal+ue_body+ue_image", "noisy_mild", "noisy_mild+all"]
     expected += ["noisy_mild+site+all", "noisy_mild+all+coherent", "noisy_mild+all+hedged"]
-    expected += ["gps_los"]
+    expected += ["noisy_mild+all+exact_gps", "gps_los", "gps_los_exact"]
     assert names == expected
     keys = {"name", "n", "dba", "top1", "p50_top1_db", "p95_top1_db", "dba_by_condition"}
     for r in record["rows"]:
@@ -140,6 +140,34 @@ def test_true_world_with_the_generators_settings_reproduces_the_ground_truth(
     assert [s["top3"]["true_world"][0] for s in record["samples"]] == [
         s["top3"]["ceiling"][0] for s in record["samples"]
     ]
+
+
+def test_the_exact_gps_rows_use_the_true_ue_position(ladder, tiny_dataset, tiny_file, tiny_ds):
+    from meshtwin.beams.codebook import pattern_at
+    from meshtwin.benchmark.fidelity_twins import exact_fix_latlon_deg
+    from meshtwin.gps import latlon_to_enu
+    from meshtwin.reconstruct.meshing import MeshingConfig
+    from meshtwin.workflows import twin_for_sample
+
+    settings = FidelitySettings(samples=2, max_depth=TINY_DEPTH, samples_per_src=TINY_RAYS)
+    ctx = ladder_context(tiny_dataset, settings, tiny_file, log=lambda _: None)
+    site = tiny_ds.site
+    record = json.loads((ladder / "fidelity.json").read_text())
+    for sample, side in zip(record["samples"], _sidecars(ctx.rows, tiny_ds), strict=True):
+        true = np.asarray(side["ue_position_m"])
+        fix = exact_fix_latlon_deg(ctx, sample["row"])
+        enu = latlon_to_enu(fix[0], fix[1], *site.bs_latlon_deg)
+        np.testing.assert_allclose(enu[:2], true[:2], atol=1e-6)
+        # GPS-LoS from the true position: the beam whose pattern peaks nearest the true azimuth
+        azimuth = site.bs.azimuth_deg(true[None])[0]
+        gains = pattern_at(site.l2, np.array([azimuth]))[0]
+        assert sample["top3"]["gps_los_exact"][0] == int(np.argmax(gains))
+        # the twin built from it puts the antenna at the true position (GPS placement)
+        gps_only = MeshingConfig(ue_from_image=False)
+        twin = twin_for_sample(
+            tiny_ds, sample["row"], "oracle", meshing=gps_only, ue_fix_latlon_deg=fix
+        )
+        np.testing.assert_allclose(twin.ue_position_m[:2], true[:2], atol=1e-6)
 
 
 def test_the_condition_split_partitions_the_samples():
