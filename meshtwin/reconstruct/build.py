@@ -423,8 +423,9 @@ def _car_like(points: dict[int, NDArray], perception: PerceptionResult) -> dict[
 def _locate_ue(
     points: dict[int, NDArray], ue_xyz: NDArray, site: Site, notes: list[str]
 ) -> tuple[int | None, float]:
-    """:func:`identify_ue` (with the ray gate of the site's GPS accuracy, :func:`ue_ray_gate_m`)
-    within the site camera's view; appends to ``notes`` when the UE is not seen.
+    """:func:`identify_ue` (with the ray gate of the site's GPS accuracy, :func:`ue_ray_gate_m`);
+    appends to ``notes`` when the UE is not seen, or is seen with its fix outside the view (a fix
+    off by metres puts a UE at the image's border outside it).
 
     Returns (instance id or None, match distance [m]).
     """
@@ -433,13 +434,17 @@ def _locate_ue(
     ue_id, ue_dist = identify_ue(points, ue_xyz, camera.pose.position_m, gate)
     uv, front = camera.project(ue_xyz[None])
     in_view = bool(front[0] and in_image(uv, camera.intrinsics)[0])
-    if not in_view:
+    if ue_id is None and not in_view:
         notes.append("the UE's GPS fix is outside the camera's view: UE not seen")
-        ue_id = None
     elif ue_id is None:
         notes.append(
             f"no visible object within {UE_MATCH_RADIUS_M} m of the UE's GPS fix: UE not seen "
             "(occluded or not segmented)"
+        )
+    elif not in_view:
+        notes.append(
+            "the UE's GPS fix is outside the camera's view, but a vehicle seen at the image's "
+            "border passes the match gates: taken as the UE"
         )
     return ue_id, ue_dist
 

@@ -7,6 +7,7 @@ import warnings
 import numpy as np
 import pytest
 
+from meshtwin.camera import in_image
 from meshtwin.constants import REFLECTANCE_BY_CLASS, VEHICLE_SIZE_M
 from meshtwin.data.site import Site
 from meshtwin.gps import enu_to_latlon
@@ -176,6 +177,31 @@ def test_ue_identification_and_gps_outside_the_view(make_twin):
     assert "outside the camera's view" in msg
     assert not twin.ue_seen and twin.ue_object_id is None
     assert len(twin.objects) == 2 and all(not o.is_ue for o in twin.objects)
+
+
+def test_a_ue_at_the_image_border_is_seen_when_its_fix_falls_outside_the_view(make_twin):
+    per, cam, _, site = _hand_made()
+    depth = np.full_like(per.depth_m, np.inf)
+    inst = np.zeros_like(per.instance_id)
+    depth[8:14, 0:6], inst[8:14, 0:6] = 10.0, 1  # a car cut by the image's left border
+    border = PerceptionResult(depth, inst, (Instance(1, "car", 0.9, (0, 8, 6, 14)),))
+    car = cam.depth_to_world(depth)[inst == 1].mean(axis=0)
+    left = np.array([-1.0, 0.0, 0.0])  # the camera looks north: west is the image's left
+    fix = np.array([car[0], car[1], 1.6]) + 1.5 * left
+    uv, front = cam.project(fix[None])
+    assert front[0] and not in_image(uv, cam.intrinsics)[0]  # the fix is outside the view
+    ll = enu_to_latlon(fix[:2], *site.bs_latlon_deg)
+    twin, msg = _build_with_warnings(
+        make_twin, perception=border, site=site, ue_latlon_deg=[ll[0], ll[1]]
+    )
+    assert twin.ue_seen and twin.ue_object_id == 1
+    assert "outside the camera's view, but a vehicle seen at the image's border" in msg
+    # far outside (8 m west, beyond the match radius): not seen, as before
+    ll = enu_to_latlon((fix + 8.0 * left)[:2], *site.bs_latlon_deg)
+    twin, msg = _build_with_warnings(
+        make_twin, perception=border, site=site, ue_latlon_deg=[ll[0], ll[1]]
+    )
+    assert not twin.ue_seen and "outside the camera's view: UE not seen" in msg
 
 
 def test_no_instances_gives_a_ground_only_twin(make_twin):
