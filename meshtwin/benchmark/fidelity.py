@@ -35,6 +35,9 @@ dataset's measured (noisy) powers. The built-in rows, top (best information) to 
 ``gps_los``     GPS-LoS, a reference that needs no twin
 ``gps_los_exact``  GPS-LoS from the true UE position: what steering at the line of sight alone
                 reaches (a diagnosis row)
+``noisy_mild+all+los_only``  the ``dt_mesh`` twin's UE position (its direction from the image)
+                steered at as a line of sight, its paths ignored: the twin's localisation
+                without its multipath model
 ==============  =================================================================================
 
 Mesh-mode fallback (as :mod:`meshtwin.benchmark.twins`): where the mesh mode cannot run (the UE
@@ -423,6 +426,19 @@ def _gps_los_exact(ctx: FidelityContext, rows: NDArray) -> NDArray:
     site = ctx.ds.site
     fixes = np.stack([exact_fix_latlon_deg(ctx, r) for r in rows])
     return gps_los_ranking(ue_azimuth_deg(fixes, site.bs_latlon_deg, site.bs), site.l2)
+
+
+@register_row("noisy_mild+all+los_only")
+def _twin_los_only(ctx: FidelityContext, rows: NDArray) -> NDArray:
+    from meshtwin.baselines.gps_los import gps_los_ranking
+    from meshtwin.workflows import twin_for_sample
+
+    meshing, seed = _meshing(**_ALL), ctx.settings.seed
+    azimuth = []
+    for r in rows:
+        twin = twin_for_sample(ctx.ds, int(r), "noisy", ctx.settings.noise, seed, meshing)
+        azimuth.append(float(twin.bs.azimuth_deg(np.asarray(twin.ue_position_m)[None])[0]))
+    return gps_los_ranking(np.array(azimuth), ctx.ds.site.l2)
 
 
 # --- the run -----------------------------------------------------------------------------------

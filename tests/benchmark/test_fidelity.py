@@ -71,7 +71,7 @@ def test_the_json_has_the_documented_shape(ladder, capsys):
     expected += ["oracle+ue_image", "oracle+amodal+ue_body+ue_image"]
     expected += ["oracle+site+amodal+ue_body+ue_image", "noisy_mild", "noisy_mild+all"]
     expected += ["noisy_mild+site+all", "noisy_mild+all+coherent", "noisy_mild+all+hedged"]
-    expected += ["noisy_mild+all+exact_gps", "gps_los", "gps_los_exact"]
+    expected += ["noisy_mild+all+exact_gps", "gps_los", "gps_los_exact", "noisy_mild+all+los_only"]
     assert names == expected
     keys = {"name", "n", "dba", "top1", "p50_top1_db", "p95_top1_db", "dba_by_condition"}
     for r in record["rows"]:
@@ -142,7 +142,9 @@ def test_true_world_with_the_generators_settings_reproduces_the_ground_truth(
     ]
 
 
-def test_the_exact_gps_rows_use_the_true_ue_position(ladder, tiny_dataset, tiny_file, tiny_ds):
+def test_the_exact_gps_and_los_only_rows_steer_at_their_ue_position(
+    ladder, tiny_dataset, tiny_file, tiny_ds
+):
     from meshtwin.beams.codebook import pattern_at
     from meshtwin.benchmark.fidelity_twins import exact_fix_latlon_deg
     from meshtwin.gps import latlon_to_enu
@@ -168,6 +170,12 @@ def test_the_exact_gps_rows_use_the_true_ue_position(ladder, tiny_dataset, tiny_
             tiny_ds, sample["row"], "oracle", meshing=gps_only, ue_fix_latlon_deg=fix
         )
         np.testing.assert_allclose(twin.ue_position_m[:2], true[:2], atol=1e-6)
+        # the twin-LoS row steers at the dt_mesh twin's own UE position
+        every = MeshingConfig(completion="amodal", ue_body=True, ue_from_image=True)
+        twin = twin_for_sample(tiny_ds, sample["row"], "noisy", "mild", 0, every)
+        azimuth = site.bs.azimuth_deg(np.asarray(twin.ue_position_m)[None])[0]
+        gains = pattern_at(site.l2, np.array([azimuth]))[0]
+        assert sample["top3"]["noisy_mild+all+los_only"][0] == int(np.argmax(gains))
 
 
 def test_the_condition_split_partitions_the_samples():
