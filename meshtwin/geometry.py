@@ -25,6 +25,7 @@ __all__ = [
     "merge",
     "point_in_mesh",
     "quad",
+    "segment_hits_mesh",
     "transform",
 ]
 
@@ -198,6 +199,24 @@ def merge(parts) -> tuple[NDArray, NDArray]:
     return np.concatenate(verts), np.concatenate(faces)
 
 
+def _ray_hits(origin_m: NDArray, direction: NDArray, v: NDArray, f: NDArray) -> NDArray:
+    """Ray parameters t of the ray's crossings with each triangle (Moller-Trumbore), shape (m,);
+    NaN where it misses. The ray is ``origin_m + t * direction``, t > 0."""
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    e1, e2 = b - a, c - a
+    pv = np.cross(direction, e2)
+    det = np.sum(e1 * pv, axis=1)
+    ok = np.abs(det) > 1e-12
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    t_vec = origin_m - a
+    u = np.sum(t_vec * pv, axis=1) * inv
+    q = np.cross(t_vec, e1)
+    w = (direction @ q.T) * inv
+    t = np.sum(e2 * q, axis=1) * inv
+    hits = ok & (u >= 0) & (w >= 0) & (u + w <= 1) & (t > 1e-9)
+    return np.where(hits, t, np.nan)
+
+
 def point_in_mesh(point_m: ArrayLike, vertices_m: NDArray, faces: NDArray) -> bool:
     """Whether a point lies inside a closed (watertight) mesh, by ray-crossing parity.
 
@@ -210,16 +229,22 @@ def point_in_mesh(point_m: ArrayLike, vertices_m: NDArray, faces: NDArray) -> bo
         return False
     p = np.asarray(point_m, dtype=np.float64)
     d = np.array([0.5773, 0.5774, 0.5772])  # an oblique direction: avoids edges of boxes
-    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-    e1, e2 = b - a, c - a
-    pv = np.cross(d, e2)
-    det = np.sum(e1 * pv, axis=1)
-    ok = np.abs(det) > 1e-12
-    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
-    t_vec = p - a
-    u = np.sum(t_vec * pv, axis=1) * inv
-    q = np.cross(t_vec, e1)
-    w = (d @ q.T) * inv
-    t = np.sum(e2 * q, axis=1) * inv
-    hits = ok & (u >= 0) & (w >= 0) & (u + w <= 1) & (t > 1e-9)
-    return bool(np.count_nonzero(hits) % 2 == 1)
+    return bool(np.count_nonzero(np.isfinite(_ray_hits(p, d, v, f))) % 2 == 1)
+
+
+def segment_hits_mesh(start_m: ArrayLike, end_m: ArrayLike, vertices_m: NDArray, faces) -> bool:
+    """Whether the segment from ``start_m`` to ``end_m`` (3,) [m] crosses a triangle of the mesh
+    (vertices (n, 3) [m], faces (m, 3)).
+
+    >>> v, f = box((2.0, 2.0, 2.0))  # -1..1 in x and y, 0..2 in z
+    >>> segment_hits_mesh([-5, 0, 1], [5, 0, 1], v, f)
+    True
+    >>> segment_hits_mesh([-5, 0, 3], [5, 0, 3], v, f)  # above the box
+    False
+    >>> segment_hits_mesh([-5, 0, 1], [-2, 0, 1], v, f)  # stops short of the box
+    False
+    """
+    a = np.asarray(start_m, dtype=np.float64)
+    d = np.asarray(end_m, dtype=np.float64) - a
+    t = _ray_hits(a, d, np.asarray(vertices_m, dtype=np.float64), np.asarray(faces, np.int64))
+    return bool(np.any(t[np.isfinite(t)] < 1.0))

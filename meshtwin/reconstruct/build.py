@@ -505,8 +505,10 @@ def _complete(
     extra: dict = {"mode": meshing.completion, "completed": [], "ue_body": None}
     if meshing.completion == "amodal":
         keep_out = np.stack([ue_xyz, site.bs.position_m, site.camera.pose.position_m])
+        seen = any(o.is_ue for o in objects)
+        clear = np.stack([site.camera.pose.position_m, ue_xyz])[None] if seen else None
         objects, extra["completed"], dropped = completion.complete_objects(
-            objects, perception.instance_id, range_m, site.camera, site.bs, keep_out
+            objects, perception.instance_id, range_m, site.camera, site.bs, keep_out, clear
         )
         notes.extend(dropped)
     if meshing.ue_body:

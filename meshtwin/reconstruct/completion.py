@@ -462,6 +462,7 @@ def complete_objects(
     camera: Camera,
     bs: BSPose,
     keep_outside_m: NDArray,
+    keep_clear_m: NDArray | None = None,
 ) -> tuple[list[TwinObject], list[str], list[str]]:
     """Replace the meshes of completable objects by their amodal meshes.
 
@@ -477,6 +478,9 @@ def complete_objects(
     bs : BSPose
     keep_outside_m : ndarray, shape (k, 3)
         Points no completed mesh may enclose (UE antenna, BS array, camera), ENU [m].
+    keep_clear_m : ndarray, shape (k, 2, 3), optional
+        Segments the image shows clear (the camera to a seen UE's antenna), ENU [m]: a completion
+        that would cut one is dropped (the object keeps its visible mesh; the UE's own car aside).
 
     Returns
     -------
@@ -504,6 +508,11 @@ def complete_objects(
             notes.append(
                 f"amodal {o.name} would enclose the UE antenna, BS or camera: kept visible"
             )
+            out.append(o)
+            continue
+        clear = () if keep_clear_m is None or o.is_ue else keep_clear_m
+        if any(geo3.segment_hits_mesh(a, b, v, f) for a, b in clear):
+            notes.append(f"amodal {o.name} would hide the UE the image shows: kept visible")
             out.append(o)
             continue
         out.append(

@@ -228,6 +228,34 @@ def test_completion_never_encloses_the_ue_antenna(make_twin):
         assert not point_in_mesh(twin.ue_position_m, o.vertices_m, o.faces)
 
 
+def test_completion_never_hides_a_ue_the_image_shows(make_twin):
+    # a low van slab in a nearer lane, the UE's car seen over it: the van's completed box (class
+    # height and width) would cut the camera's ray to the UE's antenna, which the image shows
+    # clear, so the van keeps its visible mesh; without the UE behind it, it is completed
+    from meshtwin.geometry import segment_hits_mesh
+    from meshtwin.gps import enu_to_latlon
+
+    boxes = [
+        (1, "van", (-3.0, 17.0, 0.0), (3.0, 17.3, 1.0)),
+        (2, "car", (-2.0, 21.0, 0.0), (2.0, 22.8, 1.5)),
+    ]
+    per = _raycast(SITE.camera, boxes)
+    assert np.any(per.instance_id == 2)  # the UE's car is seen
+    fix = enu_to_latlon(np.array([0.0, 21.9]), *SITE.bs_latlon_deg)
+    twin = make_twin(perception=per, site=SITE, meshing=AMODAL, ue_latlon_deg=tuple(fix[:2]))
+    assert twin.ue_object_id == 2
+    van = _by_class(twin, "van")
+    assert van.visible_mesh is None and van.mesh.method == "grid"  # kept visible
+    assert any("van_1 would hide the UE" in n for n in twin.info["warnings"])
+    eye = SITE.camera.pose.position_m
+    assert not segment_hits_mesh(eye, twin.ue_position_m, van.mesh.vertices_m, van.mesh.faces)
+    alone = _raycast(SITE.camera, boxes[:1])
+    twin = make_twin(perception=alone, site=SITE, meshing=AMODAL, ue_latlon_deg=tuple(fix[:2]))
+    van = _by_class(twin, "van")
+    assert van.mesh.method == "amodal_box"
+    assert segment_hits_mesh(eye, twin.ue_position_m, van.mesh.vertices_m, van.mesh.faces)
+
+
 # --- trees ----------------------------------------------------------------------------------
 
 
