@@ -232,7 +232,9 @@ def point_in_mesh(point_m: ArrayLike, vertices_m: NDArray, faces: NDArray) -> bo
     return bool(np.count_nonzero(np.isfinite(_ray_hits(p, d, v, f))) % 2 == 1)
 
 
-def segment_hits_mesh(start_m: ArrayLike, end_m: ArrayLike, vertices_m: NDArray, faces) -> bool:
+def segment_hits_mesh(
+    start_m: ArrayLike, end_m: ArrayLike, vertices_m: NDArray, faces: NDArray
+) -> bool:
     """Whether the segment from ``start_m`` to ``end_m`` (3,) [m] crosses a triangle of the mesh
     (vertices (n, 3) [m], faces (m, 3)).
 

@@ -410,22 +410,24 @@ register_row("noisy_mild+all+hedged")(_completion_row("noisy", False, _ALL, rank
 register_row("noisy_mild+all+exact_gps")(_completion_row("noisy", False, _ALL, exact_gps=True))
 
 
-@register_row("gps_los")
-def _gps_los(ctx: FidelityContext, rows: NDArray) -> NDArray:
+def _steer_at_fixes(ctx: FidelityContext, fixes_latlon_deg: NDArray) -> NDArray:
+    """GPS-LoS rankings for GPS fixes (latitude, longitude) [deg], shape (N, 2)."""
     from meshtwin.baselines.gps_los import gps_los_ranking, ue_azimuth_deg
 
     site = ctx.ds.site
-    fixes = np.stack([np.asarray(ctx.ds.ue_latlon_deg[r]).reshape(-1, 2)[-1] for r in rows])
-    return gps_los_ranking(ue_azimuth_deg(fixes, site.bs_latlon_deg, site.bs), site.l2)
+    azimuth = ue_azimuth_deg(fixes_latlon_deg, site.bs_latlon_deg, site.bs)
+    return gps_los_ranking(azimuth, site.l2)
+
+
+@register_row("gps_los")
+def _gps_los(ctx: FidelityContext, rows: NDArray) -> NDArray:
+    fixes = [np.asarray(ctx.ds.ue_latlon_deg[r]).reshape(-1, 2)[-1] for r in rows]
+    return _steer_at_fixes(ctx, np.stack(fixes))
 
 
 @register_row("gps_los_exact")
 def _gps_los_exact(ctx: FidelityContext, rows: NDArray) -> NDArray:
-    from meshtwin.baselines.gps_los import gps_los_ranking, ue_azimuth_deg
-
-    site = ctx.ds.site
-    fixes = np.stack([exact_fix_latlon_deg(ctx, r) for r in rows])
-    return gps_los_ranking(ue_azimuth_deg(fixes, site.bs_latlon_deg, site.bs), site.l2)
+    return _steer_at_fixes(ctx, np.stack([exact_fix_latlon_deg(ctx, r) for r in rows]))
 
 
 @register_row("noisy_mild+all+los_only")
