@@ -38,6 +38,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "REFLECTOR_CLASS",
+    "UE_ALONG_RAY_WEIGHT",
     "UE_MATCH_RADIUS_M",
     "UE_RAY_GATE_SIGMAS",
     "UE_RAY_GATE_SLACK_M",
@@ -72,18 +73,28 @@ UE_EXTENT_PERCENTILE = 1.0
 #: The UE is the object with a point within this horizontal distance of the GPS fix [m].
 UE_MATCH_RADIUS_M = 3.0
 
-#: A candidate is the UE only if the camera ray through the middle of its image extent passes
-#: within :func:`ue_ray_gate_m` of the GPS fix horizontally: the UE's antenna is on its car's
-#: roof, so the ray misses the fix by the GPS error's cross-ray part and the antenna's offset from
-#: the extent's middle, while a car ahead of or behind the UE in its own lane, whose end comes
-#: within :data:`UE_MATCH_RADIUS_M` of the fix, has its middle 5-7 m away. The gate adds in
-#: quadrature this slack for the antenna's offset [m] (rays up to 2.05 m off a fix with 0.18 m of
-#: error were seen on true UEs) ...
-UE_RAY_GATE_SLACK_M = 2.0
+#: A candidate is the UE only if the camera ray through its car's middle (:func:`ue_on_camera_ray`
+#: with its class's size, as :func:`build_twin` places the antenna) passes within
+#: :func:`ue_ray_gate_m` of the GPS fix horizontally: the UE's antenna is on its car's roof, so
+#: the ray misses the fix by the GPS error's cross-ray part and the antenna's small offset from
+#: the car's middle, while a car ahead of or behind the UE in its own lane, whose end comes within
+#: :data:`UE_MATCH_RADIUS_M` of the fix, has its middle 5-7 m away. The gate adds in quadrature
+#: this slack for the antenna's offset and the middle's error [m] (measured on 4 x 150 samples at
+#: 960x540 with ``noisy:mild`` perception: samples whose UE azimuth from the BS is > 2 deg off
+#: fell from 39 to 33 and > 4 deg from 22 to 16 on rows not used to choose it, against the 2.0 m
+#: that the extent's middle, leaning by up to 2 m, had needed) ...
+UE_RAY_GATE_SLACK_M = 0.5
 
 #: ... and this many standard deviations of the GPS error per axis (the site's
-#: ``ue_gps_sigma_m``): 2.5 m for a 0.5 m receiver, 3.6 m for a 1.0 m one.
+#: ``ue_gps_sigma_m``): 1.6 m for a 0.5 m receiver, 3.0 m for a 1.0 m one.
 UE_RAY_GATE_SIGMAS = 3.0
+
+#: Weight of the along-ray part of a candidate's offset from the fix when the candidates are
+#: ranked (:func:`identify_ue`): the visible points' median range lies up to about 2 m short of
+#: the antenna's for a near car seen from above, while the cross-ray part is the car's middle
+#: ray's, good to a fraction of a degree (chosen on 4 x 300 samples: mean UE azimuth error
+#: 0.376 deg with weight 1, 0.365 deg with 0.5).
+UE_ALONG_RAY_WEIGHT = 0.5
 
 #: A candidate whose points near the fix are this much closer to the camera than the fix is an
 #: occluder in front of the UE, not the UE [m] (a car's visible surfaces lie within about 2 m of
@@ -216,10 +227,10 @@ def ue_ray_gate_m(gps_sigma_m: float) -> float:
     :data:`UE_RAY_GATE_SLACK_M` and :data:`UE_RAY_GATE_SIGMAS` standard deviations added in
     quadrature (independent errors).
 
-    >>> ue_ray_gate_m(0.5)
-    2.5
+    >>> round(ue_ray_gate_m(0.5), 2)
+    1.58
     >>> round(ue_ray_gate_m(1.0), 2), ue_ray_gate_m(0.0)
-    (3.61, 2.0)
+    (3.04, 0.5)
     """
     return float(np.hypot(UE_RAY_GATE_SLACK_M, UE_RAY_GATE_SIGMAS * float(gps_sigma_m)))
 
@@ -229,8 +240,18 @@ def identify_ue(
     ue_xyz_m: NDArray,
     eye_m: NDArray | None = None,
     ray_gate_m: float | None = None,
+    on_ray_m: dict[int, NDArray] | None = None,
 ) -> tuple[int | None, float]:
-    """The object closest to the GPS fix: smallest horizontal distance from any of its points.
+    """The UE's own vehicle among the objects near the GPS fix.
+
+    A candidate has a point within :data:`UE_MATCH_RADIUS_M` of the fix horizontally. Without
+    ``eye_m`` the one with the nearest point is taken. With the camera centre ``eye_m``, the one
+    whose position estimate lies nearest the fix: the point of its middle camera ray (``on_ray_m``)
+    at its points' median horizontal range from the camera. Ranked by their nearest points, a big
+    van beside the UE whose side comes closer to the fix than the UE's own small car won; ranked
+    by this estimate, it loses (measured on 4 x 150 samples with ``noisy:mild`` perception: UE
+    azimuths > 4 deg off fell from 22 to 16 with :data:`UE_RAY_GATE_SLACK_M`). The part of the
+    offset along the ray counts :data:`UE_ALONG_RAY_WEIGHT`.
 
     Parameters
     ----------
@@ -243,14 +264,19 @@ def identify_ue(
         :data:`UE_OCCLUSION_M` closer to the camera than the fix is taken as an occluder in
         front of a hidden UE and rejected.
     ray_gate_m : float, optional
-        With ``eye_m``: reject a candidate whose middle camera ray (:func:`ue_on_camera_ray`)
-        passes farther than this from the fix horizontally [m] (e.g. :func:`ue_ray_gate_m`),
-        and take the next closest one.
+        With ``eye_m``: reject a candidate whose middle camera ray passes farther than this from
+        the fix horizontally [m] (e.g. :func:`ue_ray_gate_m`).
+    on_ray_m : dict of id -> ndarray, shape (3,), optional
+        With ``eye_m``: each candidate's antenna on its middle camera ray at the fix's range, ENU
+        [m] (:func:`ue_on_camera_ray` with the class's size, as :func:`build_twin` computes it);
+        a candidate missing here gets :func:`ue_on_camera_ray` of its points (its image extent's
+        middle).
 
     Returns
     -------
     (instance id or None, distance [m])
-        None when no (unoccluding) object lies within :data:`UE_MATCH_RADIUS_M`.
+        The distance is the candidate's nearest point's from the fix. None when no
+        (unoccluding, gated) object lies within :data:`UE_MATCH_RADIUS_M`.
 
     Examples
     --------
@@ -268,6 +294,7 @@ def identify_ue(
     2
     """
     fix = np.asarray(ue_xyz_m, dtype=np.float64)
+    on_ray_m = on_ray_m or {}
     found = []
     for k, p in points.items():
         if len(p) == 0:
@@ -276,20 +303,39 @@ def identify_ue(
         d = float(dist.min())
         if d > UE_MATCH_RADIUS_M:
             continue
+        rank = d
         if eye_m is not None and fix.size == 3:
             near = p[dist <= UE_MATCH_RADIUS_M]
             in_front = np.linalg.norm(fix - eye_m) - np.median(np.linalg.norm(near - eye_m, axis=1))
             if in_front > UE_OCCLUSION_M:
                 continue
-            if ray_gate_m is not None:
-                on_ray = ue_on_camera_ray(p, fix, eye_m)
-                if np.linalg.norm(on_ray[:2] - fix[:2]) > ray_gate_m:
-                    continue
-        found.append((d, k))
+            on_ray = np.asarray(on_ray_m[k]) if k in on_ray_m else ue_on_camera_ray(p, fix, eye_m)
+            if ray_gate_m is not None and np.linalg.norm(on_ray[:2] - fix[:2]) > ray_gate_m:
+                continue
+            rank = _estimate_offset_m(p, fix, eye_m, on_ray)
+        found.append((rank, k, d))
     if not found:
         return None, np.inf
-    d, k = min(found)
+    _, k, d = min(found)
     return k, d
+
+
+def _estimate_offset_m(
+    points_m: NDArray, fix_m: NDArray, eye_m: NDArray, on_ray_m: NDArray
+) -> float:
+    """Horizontal offset [m] of the fix (3,) from a candidate's position estimate: the point of
+    the camera ray through ``on_ray_m`` (3,) at the median horizontal range of ``points_m``
+    (n, 3) from ``eye_m`` (3,); the part along the ray weighted by :data:`UE_ALONG_RAY_WEIGHT`."""
+    ray = np.asarray(on_ray_m, dtype=np.float64)[:2] - eye_m[:2]
+    norm = float(np.linalg.norm(ray))
+    if norm == 0.0:
+        return float(np.linalg.norm(points_m[:, :2] - fix_m[:2], axis=1).min())
+    unit = ray / norm
+    r = float(np.median(np.linalg.norm(points_m[:, :2] - eye_m[:2], axis=1)))
+    residual = eye_m[:2] + unit * r - fix_m[:2]
+    along = float(residual @ unit)
+    across = float(np.linalg.norm(residual - along * unit))
+    return float(np.hypot(across, UE_ALONG_RAY_WEIGHT * along))
 
 
 def build_twin(
@@ -342,11 +388,13 @@ def build_twin(
     points = object_points(perception, camera)
     ue_xyz = latlon_to_enu(ue_ll[0], ue_ll[1], ref[0], ref[1])
     ue_xyz = np.array([ue_xyz[0], ue_xyz[1], float(site.ue_antenna_height_m)])
-    ue_id, ue_dist = _locate_ue(_car_like(points, perception), ue_xyz, site, notes)
     rng = range_image(perception, camera)
     track = _track_enu(ue_track_latlon_deg, ref)
+    candidates = _car_like(points, perception)
+    on_ray = _middle_rays(perception, rng, candidates, ue_xyz, site, track)
+    ue_id, ue_dist = _locate_ue(candidates, ue_xyz, site, notes, on_ray)
     if meshing.ue_from_image and ue_id is not None:
-        ue_xyz = _ue_from_image(perception, rng, points[ue_id], ue_id, ue_xyz, site, track)
+        ue_xyz = on_ray[ue_id]
     timings["reconstruction"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -420,18 +468,40 @@ def _car_like(points: dict[int, NDArray], perception: PerceptionResult) -> dict[
     return {k: p for k, p in points.items() if classes.get(k) in UE_VEHICLE_CLASSES}
 
 
+def _middle_rays(
+    perception: PerceptionResult,
+    range_m: NDArray,
+    points: dict[int, NDArray],
+    fix_m: NDArray,
+    site: Site,
+    track_m: NDArray | None,
+) -> dict[int, NDArray]:
+    """:func:`_ue_from_image` of each object with a point within :data:`UE_MATCH_RADIUS_M` of
+    the fix (3,) ENU [m]: id -> the antenna (3,) on its car's middle ray, ENU [m]."""
+    out = {}
+    for k, p in points.items():
+        if len(p) and np.linalg.norm(p[:, :2] - fix_m[:2], axis=1).min() <= UE_MATCH_RADIUS_M:
+            out[k] = _ue_from_image(perception, range_m, p, k, fix_m, site, track_m)
+    return out
+
+
 def _locate_ue(
-    points: dict[int, NDArray], ue_xyz: NDArray, site: Site, notes: list[str]
+    points: dict[int, NDArray],
+    ue_xyz: NDArray,
+    site: Site,
+    notes: list[str],
+    on_ray: dict[int, NDArray],
 ) -> tuple[int | None, float]:
-    """:func:`identify_ue` (with the ray gate of the site's GPS accuracy, :func:`ue_ray_gate_m`);
-    appends to ``notes`` when the UE is not seen, or is seen with its fix outside the view (a fix
-    off by metres puts a UE at the image's border outside it).
+    """:func:`identify_ue` (with the ray gate of the site's GPS accuracy, :func:`ue_ray_gate_m`,
+    and the candidates' middle rays ``on_ray``, :func:`_middle_rays`); appends to ``notes`` when
+    the UE is not seen, or is seen with its fix outside the view (a fix off by metres puts a UE
+    at the image's border outside it).
 
     Returns (instance id or None, match distance [m]).
     """
     camera = site.camera
     gate = ue_ray_gate_m(site.ue_gps_sigma_m)
-    ue_id, ue_dist = identify_ue(points, ue_xyz, camera.pose.position_m, gate)
+    ue_id, ue_dist = identify_ue(points, ue_xyz, camera.pose.position_m, gate, on_ray)
     uv, front = camera.project(ue_xyz[None])
     in_view = bool(front[0] and in_image(uv, camera.intrinsics)[0])
     if ue_id is None and not in_view:

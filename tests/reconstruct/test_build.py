@@ -133,6 +133,25 @@ def test_point_reflectors_follow_the_paper():
     assert point_reflector(pts[per.instance_id == 1], "car", bs).azimuth_deg > 0
 
 
+def test_ue_identification_ranks_by_position_estimate_not_nearest_point():
+    # the UE's car at 15-17 m ahead of the camera; a van in the nearer lane, whose roof edge a
+    # fix 1.3 m short of the UE's antenna comes nearer to than the UE's own visible side
+    eye = np.array([0.0, 0.0, 6.0])
+    own = np.array([[15.1, y, z] for y in np.linspace(-2.2, 2.2, 23) for z in (0.5, 1.0, 1.4)])
+    van_xz = [(11.0, 0.5), (11.0, 1.5), (11.0, 2.5), (12.0, 2.6), (13.0, 2.6)]
+    van = np.array([[x, y, z] for y in np.linspace(-1.0, 5.0, 31) for x, z in van_xz])
+    fix = np.array([13.8, 0.5, 1.6])
+    pts = {1: van, 2: own}
+    assert identify_ue(pts, fix)[0] == 1  # the nearest point is the van's
+    # both middle rays pass the gate (1.8 and 0.5 m off); at their points' ranges, the along-ray
+    # part weighted by a half, the van's misses the fix by 2.1 m, the car's by 0.8 m
+    gate = ue_ray_gate_m(1.0)
+    assert identify_ue(pts, fix, eye, ray_gate_m=gate)[0] == 2
+    # the given middle rays replace the extents' middles: a car ray moved 3 m aside fails the gate
+    shifted = {2: np.array([13.8, 3.5, 1.6])}
+    assert identify_ue(pts, fix, eye, ray_gate_m=gate, on_ray_m=shifted)[0] == 1
+
+
 def test_ue_identification_and_gps_outside_the_view(make_twin):
     per, cam, _, site = _hand_made()
     pts = {1: cam.depth_to_world(per.depth_m)[per.instance_id == 1]}
@@ -151,15 +170,15 @@ def test_ue_identification_and_gps_outside_the_view(make_twin):
     pts_far = {1: pts[1] - 4.0 * ahead}  # move the patch 4 m towards the camera
     assert identify_ue(pts_far, fix - 1.0 * ahead, eye)[0] is None
     # the ray gate: a fix 2.9 m beside the patch across the camera ray is within the match
-    # radius but the patch's middle ray misses it by 2.9 m (> the 2.5 m gate of a 0.5 m receiver):
+    # radius but the patch's middle ray misses it by 2.9 m (> the 1.6 m gate of a 0.5 m receiver):
     # not the UE; the same offset along the ray passes (the ray meets the fix's range there)
     across = np.array([-ahead[1], ahead[0], 0.0])
     assert identify_ue(pts, fix + 2.9 * across, eye)[0] == 1
     gate = ue_ray_gate_m(0.5)
-    assert gate == pytest.approx(2.5)
+    assert gate == pytest.approx(np.hypot(0.5, 1.5))
     assert identify_ue(pts, fix + 2.9 * across, eye, ray_gate_m=gate)[0] is None
     assert identify_ue(pts, fix + 2.0 * ahead, eye, ray_gate_m=gate)[0] == 1
-    # build_twin takes the gate from the site's GPS accuracy: a 1.2 m receiver's 4.1 m gate
+    # build_twin takes the gate from the site's GPS accuracy: a 1.2 m receiver's 3.6 m gate
     # accepts a fix 2.9 m across the ray (towards the image's middle, within the view) that a
     # 0.5 m receiver's rejects
     off = enu_to_latlon((fix - 2.9 * across)[:2], *site.bs_latlon_deg)
