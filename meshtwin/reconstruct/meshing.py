@@ -108,7 +108,7 @@ class MeshingConfig:
         their visible meshes stay on the objects (``TwinObject.visible_mesh``).
     ue_from_image : bool
         Move the UE antenna onto the camera ray through its identified car, at the GPS fix's
-        range (:func:`meshtwin.reconstruct.build.ue_on_camera_ray`): the image gives the
+        range (:func:`meshtwin.reconstruct.ue_identify.ue_on_camera_ray`): the image gives the
         direction to a fraction of a degree, the fix only to a few. Default False.
     ue_body : bool
         Add the UE's own car, a car-sized box below the UE antenna, to the twin and its radio

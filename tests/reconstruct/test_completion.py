@@ -400,7 +400,7 @@ def test_save_load_round_trip_keeps_completed_objects_and_the_ue_body(make_twin,
 def test_the_ue_direction_is_the_middle_of_its_image_extent():
     """Depth noise moves points along their pixel rays: the direction must not move with them,
     and a car seen obliquely (more points on its near end) must not pull it to that end."""
-    from meshtwin.reconstruct.build import ue_on_camera_ray
+    from meshtwin.reconstruct.ue_identify import ue_on_camera_ray
 
     eye = np.zeros(3)
     rng = np.random.default_rng(0)

@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from meshtwin.reconstruct.build import ue_on_camera_ray
 from meshtwin.reconstruct.ue_direction import (
     azimuth_extent,
     box_azimuth_extent,
     centre_azimuth,
     hidden_azimuth_ends,
 )
+from meshtwin.reconstruct.ue_identify import ue_on_camera_ray
 
 CAR_L, CAR_W = 4.4, 1.8
 NORTH = np.array([0.0, 1.0])
