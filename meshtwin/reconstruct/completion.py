@@ -39,6 +39,7 @@ from meshtwin.classes import VEHICLE_CLASSES
 from meshtwin.constants import BUILDING_MIN_DEPTH_M, TREE_TRUNK_RADIUS_M, VEHICLE_SIZE_M
 from meshtwin.materials import material_for_class
 from meshtwin.reconstruct.meshing import ReconstructedMesh, validate_mesh
+from meshtwin.reconstruct.occlusion import occluded_sides, top_occluded
 from meshtwin.twin import TwinObject
 
 __all__ = [
@@ -94,12 +95,8 @@ VEHICLE_MAX_SCALE = 1.5
 #: (seen on synth31's noisy perception); buildings and trees are fitted to all their points.
 FIT_ON_MESH_CLASSES = VEHICLE_CLASSES
 
-#: An image side of a vehicle's mask counts as occluded (the hidden length is added there) when
-#: at least this share of its rows ends at the image border or next to a nearer object.
-OCCLUDED_ROW_SHARE = 0.25
-
-#: A neighbour pixel is nearer when its range is below the mask pixel's by this fraction.
-NEARER_REL = 0.05
+#: A vehicle whose top edge the image shows is as tall as this percentile of its visible heights.
+VEHICLE_TOP_PERCENTILE = 99.0
 
 #: Facade fit: RANSAC iterations, inlier distance [m], least inlier share, seed (fixed, so the
 #: twin is deterministic) and the most footprint points it looks at.
@@ -162,58 +159,13 @@ def length_axis(xy_m: NDArray, width_m: float, street_axis: NDArray) -> tuple[ND
     return _unit(np.asarray(street_axis, dtype=np.float64)), "boresight"
 
 
-def occluded_sides(
-    mask: NDArray, instance_id: NDArray, range_m: NDArray, own_id: int
-) -> tuple[bool, bool]:
-    """Whether the left and right image sides of a mask are occluded or cut by the image border.
-
-    A row's leftmost (rightmost) mask pixel is occluded when it is in the first (last) column, or
-    its left (right) neighbour belongs to another instance and is nearer (range lower by
-    :data:`NEARER_REL`). A side is occluded when :data:`OCCLUDED_ROW_SHARE` of the rows are.
-
-    Parameters
-    ----------
-    mask : ndarray of bool, shape (H, W)
-    instance_id : ndarray of int, shape (H, W)
-        Instance image of the perception (0: none).
-    range_m : ndarray, shape (H, W)
-        Range depth [m].
-    own_id : int
-        The mask's instance id.
-
-    Returns
-    -------
-    (bool, bool)
-        Left occluded, right occluded.
-    """
-    rows = np.nonzero(mask.any(axis=1))[0]
-    if rows.size == 0:
-        return False, False
-    m = mask[rows]
-    w = mask.shape[1]
-    j0 = np.argmax(m, axis=1)
-    j1 = w - 1 - np.argmax(m[:, ::-1], axis=1)
-
-    def rng(r, c):  # range at the pixels (r, c); unknown counts as infinitely far
-        x = range_m[r, c]
-        return np.where(np.isfinite(x) & (x > 0), x, np.inf)
-
-    def side(j, nb):
-        at_border = (nb < 0) | (nb >= w)
-        nbc = np.clip(nb, 0, w - 1)
-        other = instance_id[rows, nbc] != own_id
-        nearer = rng(rows, nbc) < rng(rows, j) * (1.0 - NEARER_REL)
-        return float(np.mean(at_border | (other & nearer))) >= OCCLUDED_ROW_SHARE
-
-    return side(j0, j0 - 1), side(j1, j1 + 1)
-
-
 def vehicle_box(
     points_m: NDArray,
     class_name: str,
     camera: Camera,
     street_axis: NDArray,
     occluded: tuple[bool, bool] = (False, False),
+    top_seen: bool = False,
 ) -> tuple[NDArray, NDArray, dict]:
     """A closed box of the class-typical size around a vehicle's visible points.
 
@@ -224,7 +176,8 @@ def vehicle_box(
     when only one is, otherwise equally on both ends. Visible extents beyond
     :data:`VEHICLE_MAX_SCALE` times the class length or width are trimmed (depth noise). It
     stands on the ground (z = 0) and is the class height tall (or the highest visible point, if
-    higher).
+    higher); with ``top_seen`` as tall as the visible points (their :data:`VEHICLE_TOP_PERCENTILE`
+    th percentile height): a car taken for a van is not a van's 2.4 m tall.
 
     Parameters
     ----------
@@ -236,6 +189,8 @@ def vehicle_box(
         Horizontal unit vector perpendicular to the boresight (ENU).
     occluded : (bool, bool)
         Left and right image sides occluded.
+    top_seen : bool
+        Whether the image shows the vehicle's top edge (not cut by the border or a nearer object).
 
     Returns
     -------
@@ -265,7 +220,8 @@ def vehicle_box(
     w_near = float(np.percentile(pw, 1))
     depth = float(np.clip(np.percentile(pw, 99) - w_near, width, VEHICLE_MAX_SCALE * width))
     w_far = w_near + depth
-    top = max(height, float(points_m[:, 2].max()))
+    seen = float(np.percentile(points_m[:, 2], VEHICLE_TOP_PERCENTILE))
+    top = seen if top_seen else max(height, float(points_m[:, 2].max()))
     base = u * (u_lo + u_hi) / 2 + w * (w_near + w_far) / 2
     size = (float(u_hi - u_lo), float(w_far - w_near), top)
     yaw = float(np.degrees(np.arctan2(u[1], u[0])))
@@ -433,7 +389,8 @@ def amodal_mesh(
     eye = camera.pose.position_m
     if class_name in VEHICLE_CLASSES:
         occ = occluded_sides(mask, instance_id, range_m, own_id)
-        v, f, _ = vehicle_box(points_m, class_name, camera, _street_axis(bs), occ)
+        top = not top_occluded(mask, instance_id, range_m, own_id)
+        v, f, _ = vehicle_box(points_m, class_name, camera, _street_axis(bs), occ, top_seen=top)
         return v, f, "amodal_box"
     out = facade_box(points_m, eye) if class_name == "building" else tree_volume(points_m, eye)
     if out is None:

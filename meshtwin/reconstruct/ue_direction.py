@@ -212,7 +212,7 @@ def hidden_azimuth_ends(
         A point of the object, ENU [m], in front of the camera.
     left, right : bool
         Whether its left and right image side is cut
-        (:func:`meshtwin.reconstruct.completion.occluded_sides`).
+        (:func:`meshtwin.reconstruct.occlusion.occluded_sides`).
 
     Returns
     -------

@@ -158,6 +158,27 @@ def test_vehicle_box_has_the_class_size_and_full_height_from_upper_half(cls):
     assert point_in_mesh([3.0, 12.0 + width / 2, 0.2], v, f)
 
 
+def test_vehicle_box_is_as_tall_as_seen_when_its_top_is_seen():
+    # a 1.5 m car taken for a van: with its top edge seen, the box has the seen height, not the
+    # van's 2.4 m (a false blocker of lines of sight passing over the car); with the top hidden,
+    # the class height
+    x, z = np.meshgrid(np.linspace(-2.2, 2.2, 40), np.linspace(0.3, 1.5, 13))
+    pts = np.stack([x.ravel(), np.full(x.size, 12.0), z.ravel()], axis=1)
+    axis = np.array([1.0, 0.0])
+    _, _, seen = cmp.vehicle_box(pts, "van", SITE.camera, axis, top_seen=True)
+    _, _, hidden = cmp.vehicle_box(pts, "van", SITE.camera, axis)
+    assert seen["size_m"][2] == pytest.approx(np.percentile(pts[:, 2], cmp.VEHICLE_TOP_PERCENTILE))
+    assert seen["size_m"][2] <= 1.5 and hidden["size_m"][2] == VEHICLE_SIZE_M["van"][2]
+    # the completion reads the top from the image: seen whole, the car keeps its own height
+    per = _raycast(SITE.camera, [(1, "van", (-2.2, 12.0, 0.0), (2.2, 13.8, 1.5))])
+    mask = per.instance_id == 1
+    points = SITE.camera.depth_to_world(per.depth_m)[mask]
+    v, _, method = cmp.amodal_mesh(
+        "van", points, mask, per.instance_id, 1, per.depth_m, SITE.camera, SITE.bs
+    )
+    assert method == "amodal_box" and v[:, 2].max() <= 1.5 + 1e-6
+
+
 def test_vehicle_box_trims_depth_noise_to_the_class_scale():
     length, width, _ = VEHICLE_SIZE_M["car"]
     rng = np.random.default_rng(0)
@@ -229,22 +250,23 @@ def test_completion_never_encloses_the_ue_antenna(make_twin):
 
 
 def test_completion_never_hides_a_ue_the_image_shows(make_twin):
-    # a low van slab in a nearer lane, the UE's car seen over it: the van's completed box (class
-    # height and width) would cut the camera's ray to the UE's antenna, which the image shows
-    # clear, so the van keeps its visible mesh; without the UE behind it, it is completed
+    # a thin van slab in a nearer lane, the UE's van seen over it: the slab's completed box (its
+    # seen height, the class width away from the camera) would cut the camera's ray to the UE's
+    # antenna, which the image shows clear, so the slab keeps its visible mesh; without the UE
+    # behind it, it is completed
     from meshtwin.geometry import segment_hits_mesh
     from meshtwin.gps import enu_to_latlon
 
     boxes = [
-        (1, "van", (-3.0, 17.0, 0.0), (3.0, 17.3, 1.0)),
-        (2, "car", (-2.0, 21.0, 0.0), (2.0, 22.8, 1.5)),
+        (1, "van", (-3.0, 17.0, 0.0), (3.0, 17.3, 2.2)),
+        (2, "van", (-2.0, 21.0, 0.0), (2.0, 22.8, 2.4)),
     ]
     per = _raycast(SITE.camera, boxes)
-    assert np.any(per.instance_id == 2)  # the UE's car is seen
+    assert np.any(per.instance_id == 2)  # the UE's van is seen
     fix = enu_to_latlon(np.array([0.0, 21.9]), *SITE.bs_latlon_deg)
     twin = make_twin(perception=per, site=SITE, meshing=AMODAL, ue_latlon_deg=tuple(fix[:2]))
     assert twin.ue_object_id == 2
-    van = _by_class(twin, "van")
+    van = next(o for o in twin.objects if o.object_id == 1)
     assert van.visible_mesh is None and van.mesh.method == "grid"  # kept visible
     assert any("van_1 would hide the UE" in n for n in twin.info["warnings"])
     eye = SITE.camera.pose.position_m
