@@ -106,20 +106,23 @@ def test_tables_report_and_figures_are_written(tiny_run):
 #: passes float noise only. The end-to-end network is left out (torch's CPU kernels are not
 #: bit-stable across machines); its training-set size is checked instead. Re-pinned when the
 #: shipped synth31 changed (GPS noise 0.5 -> 0.7 m moves every fix; synth32 is unchanged), and
-#: the mesh rows again when the UE antenna moved onto the ray through its car's middle.
+#: the mesh rows again when the UE antenna moved onto the ray through its car's middle, and
+#: when UE identification ranked candidates by position estimate and vehicles whose top is seen
+#: got their seen height (the tiny run's 8 synth31 test samples at 64x36: DT-mesh 0.833 -> 0.725,
+#: one sample ranked differently; measured at 960x540 the change helps, see the CHANGELOG).
 PINNED = {
     "ceiling": (1.0, 1.0, 1.0, 0.923077),
     "gps_los": (0.691667, 0.613333, 0.661538, 0.923077),
     "dt_point": (0.608333, 0.613333, 0.610256, 0.769231),
     "dt_point_adapt": (0.475, 0.633333, 0.535897, 0.846154),
-    "dt_point_adapt_beams": (0.629167, 0.593333, 0.615385, 0.692308),
-    "dt_mesh": (0.833333, 0.866667, 0.846154, 0.846154),
+    "dt_point_adapt_beams": (0.6, 0.6, 0.6, 0.692308),
+    "dt_mesh": (0.725, 0.866667, 0.779487, 0.923077),
     "dt_mesh_frame": (0.683333, 0.666667, 0.676923, 0.923077),
-    "dt_mesh_coherent": (0.816667, 0.866667, 0.835897, 0.846154),
-    "dt_mesh_hedged": (0.875, 0.88, 0.876923, 0.846154),
-    "dt_mesh_adapt": (0.841667, 0.933333, 0.876923, 0.769231),
-    "dt_mesh_adapt_beams": (0.85, 0.906667, 0.871795, 0.769231),
-    "dt_mesh_calibrated": (0.816667, 0.866667, 0.835897, 0.846154),
+    "dt_mesh_coherent": (0.725, 0.866667, 0.779487, 0.923077),
+    "dt_mesh_hedged": (0.708333, 0.88, 0.774359, 0.923077),
+    "dt_mesh_adapt": (0.733333, 0.933333, 0.810256, 0.846154),
+    "dt_mesh_adapt_beams": (0.741667, 0.92, 0.810256, 0.923077),
+    "dt_mesh_calibrated": (0.725, 0.866667, 0.779487, 0.923077),
 }
 
 
