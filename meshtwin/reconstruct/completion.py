@@ -220,8 +220,10 @@ def vehicle_box(
     w_near = float(np.percentile(pw, 1))
     depth = float(np.clip(np.percentile(pw, 99) - w_near, width, VEHICLE_MAX_SCALE * width))
     w_far = w_near + depth
-    seen = float(np.percentile(points_m[:, 2], VEHICLE_TOP_PERCENTILE))
-    top = seen if top_seen else max(height, float(points_m[:, 2].max()))
+    if top_seen:
+        top = float(np.percentile(points_m[:, 2], VEHICLE_TOP_PERCENTILE))
+    else:
+        top = max(height, float(points_m[:, 2].max()))
     base = u * (u_lo + u_hi) / 2 + w * (w_near + w_far) / 2
     size = (float(u_hi - u_lo), float(w_far - w_near), top)
     yaw = float(np.degrees(np.arctan2(u[1], u[0])))

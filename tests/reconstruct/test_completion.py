@@ -70,21 +70,11 @@ def _by_class(twin, cls):
 
 def _ray_hits(mesh, origin, target):
     """Distance [m] along the ray origin -> target to its first hit on the mesh (inf: none)."""
-    v, f = mesh.vertices_m, mesh.faces
+    from meshtwin.geometry import _ray_hits as crossings
+
     d = np.asarray(target, float) - origin
-    d /= np.linalg.norm(d)
-    a, e1, e2 = v[f[:, 0]], v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]
-    p = np.cross(d, e2)
-    det = np.sum(e1 * p, axis=1)
-    ok = np.abs(det) > 1e-12
-    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
-    s = origin - a
-    u = np.sum(s * p, axis=1) * inv
-    q = np.cross(s, e1)
-    w = (q @ d) * inv
-    t = np.sum(e2 * q, axis=1) * inv
-    hit = ok & (u >= 0) & (w >= 0) & (u + w <= 1) & (t > 1e-9)
-    return float(t[hit].min()) if np.any(hit) else np.inf
+    t = crossings(np.asarray(origin, float), d / np.linalg.norm(d), mesh.vertices_m, mesh.faces)
+    return float(np.nanmin(t)) if np.any(np.isfinite(t)) else np.inf
 
 
 # --- buildings ------------------------------------------------------------------------------
