@@ -10,12 +10,14 @@ carries the antenna but is not part of the radio scene. With ``MeshingConfig(com
   ground, from z = 0 to its full height, fitted to the vertices of the visible grid mesh
   (:func:`vehicle_box`);
 * **buildings** by a box whose front face is the vertical plane fitted (RANSAC, then least
-  squares) to the footprint of all the instance's visible points, spanning the instance's whole
+  squares) to the footprint of all the vertices of its visible grid mesh (raw points would
+  include flying pixels, see :data:`FIT_ON_MESH_CLASSES`), spanning the instance's whole
   horizontal extent (so columns hidden by poles, trees or vehicles between its visible parts are
   covered), from the ground to the roofline (highest visible point), reaching at least
   :data:`meshtwin.constants.BUILDING_MIN_DEPTH_M` back (:func:`facade_box`);
 * **trees** by a trunk cylinder from the ground plus an ellipsoidal crown sized from the visible
-  crown (:func:`tree_volume`); poles, signs and persons keep their meshes.
+  crown (:func:`tree_volume`), also fitted to its grid mesh's vertices; poles, signs and persons
+  keep their meshes.
 
 The visible-surface mesh stays on the object (:attr:`meshtwin.twin.TwinObject.visible_mesh`).
 No completed mesh may enclose the UE antenna, the BS array or the camera: such a completion is
@@ -90,10 +92,15 @@ PCA_MIN_EXCESS_M = 0.3
 VEHICLE_MAX_SCALE = 1.5
 
 #: Classes whose completion is fitted to the vertices of their visible grid mesh rather than to
-#: their raw points (see :func:`_fit_points`): with estimated depth a vehicle's raw points are
+#: their raw points (see :func:`_fit_points`). With estimated depth a vehicle's raw points are
 #: smeared along the viewing rays and their principal axis turns into the viewing direction
-#: (seen on synth31's noisy perception); buildings and trees are fitted to all their points.
-FIT_ON_MESH_CLASSES = VEHICLE_CLASSES
+#: (seen on synth31's noisy perception). A building's or tree's raw points include flying pixels
+#: (edge pixels whose depth is blended with the background far behind): the box's 99.5th
+#: percentiles then reach them (noisy:mild perception, 113 buildings in every 20th row of
+#: synth33: box tops a median 36.6 m above the true roofline, fitted to the mesh 0.7 m below it;
+#: trees up to 2.6 times as tall as the true crown). The grid mesh splits at depth jumps and
+#: drops them.
+FIT_ON_MESH_CLASSES = VEHICLE_CLASSES | {"building", "tree"}
 
 #: A vehicle whose top edge the image shows is as tall as this percentile of its visible heights.
 VEHICLE_TOP_PERCENTILE = 99.0
@@ -105,6 +112,11 @@ RANSAC_INLIER_M = 0.3
 RANSAC_MIN_SHARE = 0.3
 RANSAC_SEED = 0
 RANSAC_MAX_POINTS = 3000
+
+#: Raw points within this distance [m] of a fitted facade plane set its roofline (see
+#: :func:`facade_box`); a flying pixel lies behind the plane by its share of the background's
+#: range, so at most a metre's worth of blending passes (about 3 % of a 30 m range).
+FACADE_ROOF_BAND_M = 1.0
 
 #: Tree crowns: height slices [m]; the crown starts at the lowest slice at least this share as
 #: wide as the widest; a tree narrower than :data:`CROWN_MIN_WIDTH_M` keeps its mesh.
@@ -256,7 +268,9 @@ def _ransac_line(xy: NDArray) -> tuple[NDArray, NDArray, NDArray] | None:
     return p0, _unit(vt[0]), inl
 
 
-def facade_box(points_m: NDArray, eye_m: NDArray) -> tuple[NDArray, NDArray, dict] | None:
+def facade_box(
+    points_m: NDArray, eye_m: NDArray, roof_points_m: NDArray | None = None
+) -> tuple[NDArray, NDArray, dict] | None:
     """A closed box behind a building's fitted facade plane.
 
     The facade is the vertical plane of the RANSAC line through the footprint of the points
@@ -264,14 +278,19 @@ def facade_box(points_m: NDArray, eye_m: NDArray) -> tuple[NDArray, NDArray, dic
     percentile towards the camera, so glass panes in front of a wall count). The box spans the
     extent of all the instance's points along the facade (covering hidden columns between visible
     parts), from the ground to the roofline (highest visible point), and reaches back to the
-    deepest visible point or :data:`BUILDING_MIN_DEPTH_M`, whichever is further.
+    deepest visible point or :data:`BUILDING_MIN_DEPTH_M`, whichever is further. The roofline is
+    the higher of the points' and that of the ``roof_points_m`` within
+    :data:`FACADE_ROOF_BAND_M` of the facade plane (a grid mesh's top vertex row lies up to a
+    cell below the roof edge; raw points off the plane, flying pixels among them, do not count).
 
     Parameters
     ----------
     points_m : ndarray, shape (n, 3)
-        Visible points of the building, ENU [m].
+        Visible points of the building (the vertices of its visible grid mesh), ENU [m].
     eye_m : ndarray, shape (3,)
         Camera centre, ENU [m].
+    roof_points_m : ndarray, shape (k, 3), optional
+        The building's raw back-projected points, ENU [m]: only their roofline is used.
 
     Returns
     -------
@@ -295,6 +314,12 @@ def facade_box(points_m: NDArray, eye_m: NDArray) -> tuple[NDArray, NDArray, dic
     back = min(float(np.percentile(s, 0.5)), front - BUILDING_MIN_DEPTH_M)
     t_lo, t_hi = np.percentile(t, [0.5, 99.5])
     top = float(np.percentile(pts[:, 2], 99.5))
+    if roof_points_m is not None and len(roof_points_m):
+        rel = np.asarray(roof_points_m, dtype=np.float64)[:, :2] - p0
+        rs, rt = rel @ normal, rel @ d
+        on = (np.abs(rs - front) <= FACADE_ROOF_BAND_M) & (rt >= t_lo) & (rt <= t_hi)
+        if on.sum() >= 10:
+            top = max(top, float(np.percentile(np.asarray(roof_points_m)[on, 2], 99.5)))
     if t_hi - t_lo < 0.5 or top < 1.0:
         return None
     base = p0 + d * (t_lo + t_hi) / 2 + normal * (front + back) / 2
@@ -367,6 +392,7 @@ def amodal_mesh(
     range_m: NDArray,
     camera: Camera,
     bs: BSPose,
+    raw_points_m: NDArray | None = None,
 ) -> tuple[NDArray, NDArray, str] | None:
     """The amodal mesh of one object, or None where its class keeps its visible mesh.
 
@@ -380,6 +406,9 @@ def amodal_mesh(
     own_id : int
     camera : Camera
     bs : BSPose
+    raw_points_m : ndarray, shape (k, 3), optional
+        The object's raw back-projected points, ENU [m], when ``points_m`` are its mesh's
+        vertices (a building's roofline is taken from them, see :func:`facade_box`).
 
     Returns
     -------
@@ -394,7 +423,10 @@ def amodal_mesh(
         top = not top_occluded(mask, instance_id, range_m, own_id)
         v, f, _ = vehicle_box(points_m, class_name, camera, _street_axis(bs), occ, top_seen=top)
         return v, f, "amodal_box"
-    out = facade_box(points_m, eye) if class_name == "building" else tree_volume(points_m, eye)
+    if class_name == "building":
+        out = facade_box(points_m, eye, raw_points_m)
+    else:
+        out = tree_volume(points_m, eye)
     if out is None:
         return None
     return out[0], out[1], "amodal_facade" if class_name == "building" else "amodal_tree"
@@ -456,8 +488,9 @@ def complete_objects(
             out.append(o)
             continue
         mask = instance_id == o.object_id
+        raw = np.asarray(o.points_m, dtype=np.float64)
         got = amodal_mesh(
-            o.class_name, _fit_points(o), mask, instance_id, o.object_id, range_m, camera, bs
+            o.class_name, _fit_points(o), mask, instance_id, o.object_id, range_m, camera, bs, raw
         )
         if got is None:
             out.append(o)

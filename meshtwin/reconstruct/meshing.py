@@ -70,6 +70,13 @@ GRID_OVERSAMPLING = 4.0
 #: Classes that become vertical cylinders when their mask is thin.
 CYLINDER_CLASSES = frozenset({"pole", "tree", "person"})
 
+#: A thin object's (pole, trunk, person) distance from the camera is this percentile of its
+#: points' horizontal distances: estimated depth smears a mask a few pixels wide towards the
+#: background behind it (edge blur, mask bleed), so the nearest points are the least biased
+#: (`synth33`, noisy:mild, a 6 px wide pole 36.6 m away: median depth 43.0 m, 10th percentile
+#: 38.4 m, the perception's 3 % scale error included).
+THIN_RANGE_PERCENTILE = 10.0
+
 #: Values of :attr:`MeshingConfig.completion`.
 COMPLETION_MODES = ("visible", "amodal")
 
@@ -351,16 +358,41 @@ def _extrude(vertices, faces, eye_m, thickness_m):
 def prior_cylinder(points_m: NDArray, mask: NDArray, range_m: NDArray, camera: Camera):
     """A closed vertical cylinder standing on the ground below the object's points.
 
-    The axis passes through the median horizontal position of the points; the radius is half the
-    median mask row width back-projected at the median range (clamped to 0.05-1.0 m); the
-    cylinder spans from the ground (z = 0) to the highest point.
+    The visible points lie on the object's front: its front is :data:`THIN_RANGE_PERCENTILE` of
+    their horizontal distances from the camera away, in the median direction of the points, and
+    the axis one radius behind it. The radius is half the median mask row width back-projected
+    at that distance (clamped to 0.05-1.0 m). The cylinder spans from the ground (z = 0) to the
+    top of the points, their steepest elevation seen from the camera at that distance (so points
+    smeared backwards along their rays neither move nor raise it).
+
+    Parameters
+    ----------
+    points_m : ndarray, shape (n, 3)
+        The object's back-projected points, ENU [m].
+    mask : ndarray of bool, shape (h, w)
+        Its pixels.
+    range_m : ndarray, shape (h, w)
+        Range depth [m] (unused; kept for the meshing backends' common signature).
+    camera : Camera
+
+    Returns
+    -------
+    (vertices (n, 3) [m], faces (m, 3))
     """
-    xy = np.median(points_m[:, :2], axis=0)
-    top = float(np.max(points_m[:, 2]))
+    eye = camera.pose.position_m
+    rel = np.asarray(points_m[:, :2], dtype=np.float64) - eye[:2]
+    dist = np.maximum(np.hypot(rel[:, 0], rel[:, 1]), 1e-6)
+    mean_dir = rel.sum(axis=0) / dist.sum()
+    base = np.arctan2(mean_dir[1], mean_dir[0])
+    offset = np.arctan2(rel[:, 1], rel[:, 0]) - base
+    azimuth = base + float(np.median(np.arctan2(np.sin(offset), np.cos(offset))))
+    front = float(np.percentile(dist, THIN_RANGE_PERCENTILE))
     widths = mask.sum(axis=1)
     width_px = float(np.median(widths[widths > 0]))
-    radius = 0.5 * width_px * float(np.median(range_m[mask])) / camera.intrinsics.fx_px
-    radius = float(np.clip(radius, 0.05, 1.0))
+    radius = float(np.clip(0.5 * width_px * front / camera.intrinsics.fx_px, 0.05, 1.0))
+    axis = front + radius
+    xy = eye[:2] + axis * np.array([np.cos(azimuth), np.sin(azimuth)])
+    top = float(eye[2] + np.max((points_m[:, 2] - eye[2]) / dist) * front)
     return geo3.cylinder(radius, max(top, 0.3), [xy[0], xy[1], 0.0], sections=12)
 
 

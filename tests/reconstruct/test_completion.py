@@ -110,7 +110,7 @@ def test_completed_facade_covers_the_strip_hidden_by_a_pole(make_twin, wall_and_
     behind = np.array([2.7, 20.1, 3.0])
     assert point_in_mesh(behind, wall_a.mesh.vertices_m, wall_a.mesh.faces)
     lo, hi = wall_a.mesh.vertices_m.min(axis=0), wall_a.mesh.vertices_m.max(axis=0)
-    assert lo[1] == pytest.approx(20.0, abs=0.05) and hi[1] >= 30.0  # 10 m deep at least
+    assert lo[1] == pytest.approx(20.0, abs=0.05) and hi[1] >= 30.0 - 1e-3  # 10 m deep at least
     assert lo[2] == 0.0 and hi[2] == pytest.approx(10.0, abs=0.3)  # ground to roofline
     assert lo[0] < -13.0 and hi[0] > 13.0
     assert np.isinf(_ray_hits(wall_v.mesh, eye, hidden))
@@ -125,6 +125,50 @@ def test_completed_facade_covers_the_strip_hidden_by_a_pole(make_twin, wall_and_
     assert pole_a.visible_mesh is None and pole_a.mesh.method == "cylinder"
     np.testing.assert_array_equal(pole_a.mesh.vertices_m, pole_v.mesh.vertices_m)
     assert amodal.info["completion"]["completed"] == [wall_a.name]
+
+
+def _with_flying_pixels(per, own_id, factor):
+    """``per`` with the top edge of instance ``own_id`` turned into flying pixels: the pixels
+    whose upper neighbour is not the instance get ``factor`` times their range (their depth
+    blended with a background far behind, as estimated depth has it at object borders)."""
+    mask = per.instance_id == own_id
+    edge = mask & ~np.vstack([np.zeros((1, mask.shape[1]), bool), mask[:-1]])
+    depth = np.where(edge, per.depth_m * factor, per.depth_m).astype(per.depth_m.dtype)
+    return dataclasses.replace(per, depth_m=depth)
+
+
+def test_completed_facade_ignores_flying_pixels(make_twin, wall_and_pole):
+    per = _with_flying_pixels(wall_and_pole, 1, 4.0)
+    edge_points = per.depth_m != wall_and_pole.depth_m
+    assert edge_points.sum() >= 100  # the whole roofline (and the pole's shadow) flies
+    wall = _by_class(make_twin(perception=per, site=SITE, meshing=AMODAL), "building")
+    assert wall.mesh.method == "amodal_facade"
+    # the raw points reach 4x the range: more than 20 m high and 70 m back
+    assert wall.points_m[:, 2].max() > 20.0 and wall.points_m[:, 1].max() > 70.0
+    lo, hi = wall.mesh.vertices_m.min(axis=0), wall.mesh.vertices_m.max(axis=0)
+    # the roofline, not the flying pixels (a pixel row, 0.36 m here, below: the top row flies)
+    assert hi[2] == pytest.approx(10.0 - 0.36, abs=0.2)
+    assert lo[1] == pytest.approx(20.0, abs=0.05) and hi[1] < 40.0
+    assert lo[0] < -13.0 and hi[0] > 13.0
+
+
+def test_pole_stays_where_it_stands_when_its_depth_smears_into_the_wall(make_twin, wall_and_pole):
+    """The pole (x 1.5 .. 2.5 m, front at y = 15 m) with more than half of its pixels at the
+    wall's depth behind it, as estimated depth smears a thin mask towards the background."""
+    per = wall_and_pole
+    mask = per.instance_id == 2
+    cols = np.nonzero(mask.any(axis=0))[0]
+    smear = mask & (np.arange(mask.shape[1]) >= cols[len(cols) // 2])[None, :]
+    wall_range = per.depth_m * 20.0 / 15.0  # the same rays, 20 m north: the wall's range
+    per = dataclasses.replace(per, depth_m=np.where(smear, wall_range, per.depth_m))
+    assert np.median(per.depth_m[mask]) > np.median(wall_and_pole.depth_m[mask]) + 2.0
+    pole = _by_class(make_twin(perception=per, site=SITE, meshing=AMODAL), "pole")
+    assert pole.mesh.method == "cylinder"
+    lo, hi = pole.mesh.vertices_m.min(axis=0), pole.mesh.vertices_m.max(axis=0)
+    centre = (lo + hi) / 2
+    assert lo[1] == pytest.approx(15.0, abs=0.3)  # its front, not the wall's
+    assert centre[0] == pytest.approx(2.0, abs=0.3)
+    assert hi[2] == pytest.approx(8.0, abs=0.4)  # not raised by the smeared points
 
 
 # --- vehicles -------------------------------------------------------------------------------
