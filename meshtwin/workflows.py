@@ -221,6 +221,7 @@ def perceive(
     noise: str = "mild",
     seed: int = 0,
     models: OnnxModelFiles | None = None,
+    recall_frames: int = 0,
 ) -> BuildInputs:
     """Resolve a dataset sample or a single photo and run perception on it.
 
@@ -248,6 +249,11 @@ def perceive(
         Seed of the ``noisy`` backend.
     models : OnnxModelFiles, optional
         Model files of the ``onnx`` backend (required by it).
+    recall_frames : int
+        A dataset sample only: recall the static objects its perception missed from the same
+        backend's perception of up to this many of the latest earlier samples
+        (:func:`meshtwin.sitetwin.recall.recall_for_row`; 0: none; recorded in
+        ``source["recall"]``).
 
     Returns
     -------
@@ -266,7 +272,8 @@ def perceive(
     try:
         if image is not None:
             return _perceive_photo(image, ue_gps, site, perception, models, t0)
-        return _perceive_sample(dataset, index, site, perception, noise, seed, models, t0)
+        inputs = _perceive_sample(dataset, index, site, perception, noise, seed, models, t0)
+        return _with_recall(inputs, recall_frames, noise, seed, models) if recall_frames else inputs
     except PerceptionError as err:
         raise BuildError(str(err)) from None
 
@@ -371,6 +378,32 @@ def _perceive_sample(
     )
 
 
+def _with_recall(inputs: BuildInputs, frames: int, noise: str, seed: int, models) -> BuildInputs:
+    """``inputs`` of a dataset sample with the static objects its perception missed recalled
+    from earlier samples, perceived by the same backend."""
+    from meshtwin.data import read_dataset
+    from meshtwin.sitetwin.recall import recall_for_row
+
+    t0 = time.perf_counter()
+    src = inputs.source
+    ds = read_dataset(src["dataset"], site=inputs.site)
+    row = int(np.nonzero(ds.index == src["index"])[0][0])
+    backend = src["perception"].split(":")[0]
+    shape = inputs.perception.depth_m.shape
+    model = _onnx_perception(models, ds.site) if backend == "onnx" else None
+
+    def earlier(r: int) -> PerceptionResult:
+        if model is not None:
+            return model.run(read_image(ds[r].image_path, ds.site))
+        # each earlier sample its own noise draw (the sample itself was perceived with ``seed``)
+        return _sidecar_perception(ds, r, backend, noise, seed + 1 + int(ds.index[r]), shape)
+
+    per, notes = recall_for_row(ds.index, row, inputs.perception, frames, earlier)
+    source = {**src, "recall": {"frames": int(frames), "recalled": notes}}
+    timings = {**inputs.timings_s, "recall": time.perf_counter() - t0}
+    return dataclasses.replace(inputs, perception=per, source=source, timings_s=timings)
+
+
 def build_and_save(
     inputs: BuildInputs, out_dir: PathLike, meshing: MeshingConfig | None = None
 ) -> BuiltTwin:
@@ -424,6 +457,7 @@ def twin_for_sample(
     *,
     perceived: PerceptionResult | None = None,
     ue_fix_latlon_deg: ArrayLike | None = None,
+    recall_frames: int = 0,
 ):
     """Build the twin of one dataset row (synthetic data: oracle or noisy perception).
 
@@ -447,6 +481,10 @@ def twin_for_sample(
     ue_fix_latlon_deg : array_like, shape (2,), optional
         A UE GPS fix (latitude, longitude) [deg] in place of the row's own fixes (e.g. the true
         position, to measure what the GPS error costs the twin).
+    recall_frames : int
+        Recall the static objects the row's perception missed from the perceptions of up to
+        this many of the latest earlier rows (:func:`meshtwin.sitetwin.recall.recall_for_row`;
+        0: none). The notes go to ``twin.info["recall"]``.
 
     Returns
     -------
@@ -461,6 +499,14 @@ def twin_for_sample(
     per = perceived
     if per is None:
         per = sample_perception(ds, row, perception, noise, seed)
+    recall_notes = None
+    if recall_frames:
+        from meshtwin.sitetwin.recall import recall_for_row
+
+        def earlier(r):
+            return sample_perception(ds, r, perception, noise, seed)
+
+        per, recall_notes = recall_for_row(ds.index, row, per, recall_frames, earlier)
     track = np.asarray(ds.ue_latlon_deg[row], dtype=np.float64).reshape(-1, 2)
     if ue_fix_latlon_deg is not None:
         track = np.asarray(ue_fix_latlon_deg, dtype=np.float64).reshape(1, 2)
@@ -479,6 +525,8 @@ def twin_for_sample(
                 "site": site.to_dict(),
             },
         )
+    if recall_notes is not None:
+        twin.info["recall"] = {"frames": int(recall_frames), "recalled": recall_notes}
     return twin
 
 

@@ -102,6 +102,7 @@ def test_the_twin_tasks_give_the_in_process_results(cluster, tiny_ds):
         noise="mild",
         meshing=MeshingConfig(completion="amodal", ue_body=True),
         completed=True,
+        recall_frames=2,
         use_mesh=True,
         frame=True,
         sim_cfg=MeshSimConfig.of(max_depth=1, samples_per_src=5000),

@@ -24,8 +24,10 @@ dataset's measured (noisy) powers. The built-in rows, top (best information) to 
 ``oracle+STEPS``  the oracle twin with completion steps (``site``: on a site twin of the
                 latest earlier frames; ``amodal``; ``ue_body``; ``ue_image``)
 ``noisy_mild``  the same from the ``noisy`` perception at the ``mild`` preset
-``noisy_mild+all``  every per-frame completion step (the benchmark's ``dt_mesh`` twin);
-                ``noisy_mild+site+all`` the same on a site twin of the latest earlier frames
+``noisy_mild+all``  every per-frame completion step, with the static objects the frame's
+                perception missed recalled from the latest earlier frames (the benchmark's
+                ``dt_mesh`` twin); ``noisy_mild+all+no_recall`` the same without the recall;
+                ``noisy_mild+site+all`` every step on a site twin of the latest earlier frames
 ``noisy_mild+all+coherent``  every completion step, the paths added coherently
 ``noisy_mild+all+hedged``  every completion step, the top 3 chosen for the expected DBA over
                 random path phases (:mod:`meshtwin.beams.decision`)
@@ -64,6 +66,7 @@ A condition without any sample scores ``None``. Adding a row is one :func:`regis
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import time
@@ -381,10 +384,14 @@ def _completion_row(
     combining: str | None = None,
     ranking: str | None = None,
     exact_gps: bool = False,
+    recall: bool = False,
 ):
     def row(ctx: FidelityContext, rows: NDArray) -> NDArray:
+        from meshtwin.benchmark.protocol import BenchmarkConfig
+
         noise = ctx.settings.noise
         meshing = _meshing(**fields) if fields else None
+        recall_frames = BenchmarkConfig(scenarios=()).mesh_recall_frames if recall else 0
         return mesh_twin_rankings(
             ctx,
             rows,
@@ -395,6 +402,7 @@ def _completion_row(
             meshing=meshing,
             combining=combining,
             ranking=ranking,
+            recall_frames=recall_frames,
         )
 
     return row
@@ -403,11 +411,13 @@ def _completion_row(
 for _suffix, _site, _fields in COMPLETION_STEPS:
     register_row(f"oracle{_suffix}")(_completion_row("oracle", _site, _fields))
 register_row("noisy_mild")(_completion_row("noisy", False, {}))
-register_row("noisy_mild+all")(_completion_row("noisy", False, _ALL))
+register_row("noisy_mild+all+no_recall")(_completion_row("noisy", False, _ALL))
+register_row("noisy_mild+all")(_completion_row("noisy", False, _ALL, recall=True))
 register_row("noisy_mild+site+all")(_completion_row("noisy", True, _ALL))
-register_row("noisy_mild+all+coherent")(_completion_row("noisy", False, _ALL, "coherent"))
-register_row("noisy_mild+all+hedged")(_completion_row("noisy", False, _ALL, ranking="hedged"))
-register_row("noisy_mild+all+exact_gps")(_completion_row("noisy", False, _ALL, exact_gps=True))
+_all_row = functools.partial(_completion_row, "noisy", False, _ALL, recall=True)
+register_row("noisy_mild+all+coherent")(_all_row("coherent"))
+register_row("noisy_mild+all+hedged")(_all_row(ranking="hedged"))
+register_row("noisy_mild+all+exact_gps")(_all_row(exact_gps=True))
 
 
 def _steer_at_fixes(ctx: FidelityContext, fixes_latlon_deg: NDArray) -> NDArray:

@@ -27,25 +27,35 @@ def exact_fix_latlon_deg(ctx, row: int) -> NDArray:
     return np.array([float(lat), float(lon)])
 
 
-def _frame_twin(ctx, row: int, perception: str, noise: str, meshing=None):
-    """The per-frame twin of one row."""
+def _frame_twin(ctx, row: int, perception: str, noise: str, meshing=None, recall_frames=0):
+    """The per-frame twin of one row (recalling missed static objects from earlier rows)."""
     from meshtwin.workflows import twin_for_sample
 
-    return twin_for_sample(ctx.ds, row, perception, noise, ctx.settings.seed, meshing=meshing)
+    seed = ctx.settings.seed
+    return twin_for_sample(
+        ctx.ds, row, perception, noise, seed, meshing=meshing, recall_frames=recall_frames
+    )
 
 
-def _exact_gps_twin(ctx, row: int, perception: str, noise: str, meshing=None):
+def _exact_gps_twin(ctx, row: int, perception: str, noise: str, meshing=None, recall_frames=0):
     """The per-frame twin of one row built from an error-free GPS fix."""
     from meshtwin.workflows import twin_for_sample
 
     fix = exact_fix_latlon_deg(ctx, row)
     seed = ctx.settings.seed
     return twin_for_sample(
-        ctx.ds, row, perception, noise, seed, meshing=meshing, ue_fix_latlon_deg=fix
+        ctx.ds,
+        row,
+        perception,
+        noise,
+        seed,
+        meshing=meshing,
+        ue_fix_latlon_deg=fix,
+        recall_frames=recall_frames,
     )
 
 
-def _site_frame_twin(ctx, row: int, perception: str, noise: str, meshing=None):
+def _site_frame_twin(ctx, row: int, perception: str, noise: str, meshing=None, recall_frames=0):
     """The site twin of the :data:`SITE_TWIN_FRAMES` latest rows before ``row`` (no look-ahead)
     plus the row's own dynamic objects; the per-frame twin when no earlier row exists."""
     from meshtwin.sitetwin.combine import twin_for_sample_with_site
@@ -77,6 +87,7 @@ def mesh_twin_rankings(
     meshing=None,
     combining: str | None = None,
     ranking: str | None = None,
+    recall_frames: int = 0,
 ) -> NDArray:
     """Beams of each row's twin ranked by its mesh-mode beam powers (point-mode fallback).
 
@@ -84,18 +95,22 @@ def mesh_twin_rankings(
     true UE position instead of the GPS fix (a diagnosis: what the GPS error costs); ``meshing``: a
     :class:`~meshtwin.reconstruct.meshing.MeshingConfig` (completion steps); ``combining``: how
     the paths add up (default the benchmark's ``mesh_combining``); ``ranking``: one of
-    :data:`~meshtwin.benchmark.twins.ALTERNATIVE_RANKINGS` instead of the beam powers' order."""
+    :data:`~meshtwin.benchmark.twins.ALTERNATIVE_RANKINGS` instead of the beam powers' order;
+    ``recall_frames``: recall missed static objects from that many earlier rows (per-frame twins
+    only: a site twin fuses its static part from earlier frames anyway)."""
     from meshtwin.benchmark.twins import mesh_ranks
 
     l2, l1 = ctx.ds.site.l2, ctx.ds.site.l1
     sim_cfg = ctx.mesh_sim_config(combining)
     if site and exact_gps:
         raise ValueError("mesh_twin_rankings: site and exact_gps do not combine")
+    if site and recall_frames:
+        raise ValueError("mesh_twin_rankings: site and recall_frames do not combine")
     make = _site_frame_twin if site else _exact_gps_twin if exact_gps else _frame_twin
     flags = {"ue_inside_mesh": 0, "no_paths": 0}
     out = []
     for r in rows:
-        twin = make(ctx, int(r), perception, noise, meshing)
+        twin = make(ctx, int(r), perception, noise, meshing, recall_frames)
         ctx.notes.setdefault(int(r), {})[f"{ctx.current}_ue_seen"] = bool(twin.ue_seen)
         alt = {} if ranking is None else {ranking: None}
         rank = mesh_ranks(twin, l2, l1, sim_cfg, None, flags, alt)[1]

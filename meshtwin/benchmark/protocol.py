@@ -122,6 +122,10 @@ class BenchmarkConfig:
     mesh_ue_from_image : bool
         Place the mesh rows' UE antenna on the camera ray through its identified car (the
         direction from the image, the range from the GPS fix).
+    mesh_recall_frames : int
+        The mesh rows' twins recall the static objects (buildings, poles, trees, signs) their
+        frame's perception missed from this many of the latest earlier frames of the dataset
+        (:func:`meshtwin.sitetwin.recall.recall_static`; no look-ahead; 0: none).
     mesh_subcarriers : int
         Frequencies the mesh mode averages its beam powers over, across
         :data:`~meshtwin.constants.MEASUREMENT_BANDWIDTH_HZ` (as the receiver measures them);
@@ -173,6 +177,7 @@ class BenchmarkConfig:
     mesh_completion: str = "amodal"
     mesh_ue_body: bool = True
     mesh_ue_from_image: bool = True
+    mesh_recall_frames: int = 2
     mesh_subcarriers: int = MEASUREMENT_SUBCARRIERS
     mesh_combining: str = "incoherent"
     material_samples: int = 10

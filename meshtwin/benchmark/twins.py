@@ -185,6 +185,8 @@ class TwinTaskSettings:
         Meshing of the completed twin.
     completed : bool
         Build a second, completed twin for the mesh rows (else the per-frame twin serves both).
+    recall_frames : int
+        Earlier frames the completed twin recalls missed static objects from (0: none).
     use_mesh, frame : bool
         Run the mesh mode; also simulate the per-frame twin in mesh mode (``dt_mesh_frame``).
     sim_cfg : MeshSimConfig or None
@@ -195,6 +197,7 @@ class TwinTaskSettings:
     noise: str
     meshing: object
     completed: bool
+    recall_frames: int
     use_mesh: bool
     frame: bool
     sim_cfg: object
@@ -235,7 +238,9 @@ def twin_task(row: int, ds, settings: TwinTaskSettings) -> TwinTaskResult:
     frame_twin = twin_for_sample(*args, perceived=per)
     twin = frame_twin
     if st.completed and st.use_mesh:
-        twin = twin_for_sample(*args, meshing=st.meshing, perceived=per)
+        twin = twin_for_sample(
+            *args, meshing=st.meshing, perceived=per, recall_frames=st.recall_frames
+        )
     tb = time.perf_counter()
     point = simulate_point(frame_twin, st.l2.patterns, st.l1.patterns).profile
     tc = time.perf_counter()
@@ -290,12 +295,18 @@ def simulate_twins(
     from meshtwin.parallel import run_tasks
 
     meshing = meshing_config(cfg)
-    completed = meshing.completion != "visible" or meshing.ue_body or meshing.ue_from_image
+    completed = (
+        meshing.completion != "visible"
+        or meshing.ue_body
+        or meshing.ue_from_image
+        or cfg.mesh_recall_frames > 0
+    )
     settings = TwinTaskSettings(
         perception=cfg.perception,
         noise=cfg.noise,
         meshing=meshing,
         completed=completed,
+        recall_frames=int(cfg.mesh_recall_frames),
         use_mesh=use_mesh,
         frame=frame,
         sim_cfg=mesh_sim_config(cfg) if use_mesh else None,

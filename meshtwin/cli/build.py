@@ -96,6 +96,16 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
             meshing_options(),
         ],
     )
+    p.add_argument(
+        "--recall-frames",
+        type=int,
+        metavar="N",
+        default=None,
+        help="a dataset sample: give the sample back the buildings, poles, trees and signs its "
+        "perception missed, where one of the N latest earlier samples saw them and the depth "
+        "agrees (the camera is fixed; only earlier samples are read; default 2, the "
+        "benchmark's dt_mesh; 0 turns it off; not with --image or --site-twin)",
+    )
     site_twin = p.add_argument_group("site twin")
     site_twin.add_argument(
         "--site-twin",
@@ -122,6 +132,25 @@ def _models(args: argparse.Namespace):
     )
 
 
+def _recall_frames(args: argparse.Namespace) -> int:
+    """--recall-frames checked against the other inputs (default 2 for a dataset sample)."""
+    from meshtwin.benchmark.protocol import BenchmarkConfig
+    from meshtwin.workflows import BuildError
+
+    n = args.recall_frames
+    if n is not None and n < 0:
+        raise BuildError(f"--recall-frames must be >= 0, got {n}")
+    for flag, given in (("--image", args.image), ("--site-twin", args.site_twin)):
+        if given:
+            if n:
+                raise BuildError(
+                    f"--recall-frames recalls from earlier dataset samples; {flag} has none "
+                    "to recall from (a site twin's static part already fuses earlier frames)"
+                )
+            return 0
+    return BenchmarkConfig(scenarios=()).mesh_recall_frames if n is None else n
+
+
 def run(args: argparse.Namespace) -> int:
     """Perceive, build and save the twin; print its summary and the time per stage."""
     import time
@@ -129,8 +158,10 @@ def run(args: argparse.Namespace) -> int:
     from meshtwin.workflows import build_and_save, perceive
 
     t0 = time.perf_counter()
+    recall = _recall_frames(args)
     check_out(args.out, "build", force=args.force)
     inputs = perceive(
+        recall_frames=recall,
         dataset=args.dataset,
         index=args.index,
         image=args.image,

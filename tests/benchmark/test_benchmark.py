@@ -111,7 +111,8 @@ def test_tables_report_and_figures_are_written(tiny_run):
 #: got their seen height (the tiny run's 8 synth31 test samples at 64x36: DT-mesh 0.833 -> 0.725,
 #: one sample ranked differently; measured at 960x540 the change helps, see the CHANGELOG), and
 #: when buildings and trees were fitted to their grid meshes and thin objects placed by their
-#: nearest points (DT-mesh-hedged and DT-mesh-Adapt: one synth32 sample each).
+#: nearest points (DT-mesh-hedged and DT-mesh-Adapt: one synth32 sample each), and when the
+#: mesh rows recalled missed static objects from earlier frames (DT-mesh-hedged: one sample).
 PINNED = {
     "ceiling": (1.0, 1.0, 1.0, 0.923077),
     "gps_los": (0.691667, 0.613333, 0.661538, 0.923077),
@@ -121,7 +122,7 @@ PINNED = {
     "dt_mesh": (0.725, 0.866667, 0.779487, 0.923077),
     "dt_mesh_frame": (0.683333, 0.666667, 0.676923, 0.923077),
     "dt_mesh_coherent": (0.725, 0.866667, 0.779487, 0.923077),
-    "dt_mesh_hedged": (0.708333, 0.853333, 0.764103, 0.923077),
+    "dt_mesh_hedged": (0.708333, 0.813333, 0.748718, 0.923077),
     "dt_mesh_adapt": (0.741667, 0.933333, 0.815385, 0.846154),
     "dt_mesh_adapt_beams": (0.741667, 0.92, 0.810256, 0.923077),
     "dt_mesh_calibrated": (0.725, 0.866667, 0.779487, 0.923077),

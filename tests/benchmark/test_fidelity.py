@@ -69,7 +69,8 @@ def test_the_json_has_the_documented_shape(ladder, capsys):
     expected = ["ceiling", "true_world", "true_world_incoherent", "oracle", "oracle+site"]
     expected += ["oracle+amodal", "oracle+amodal+ue_body", "oracle+site+amodal+ue_body"]
     expected += ["oracle+ue_image", "oracle+amodal+ue_body+ue_image"]
-    expected += ["oracle+site+amodal+ue_body+ue_image", "noisy_mild", "noisy_mild+all"]
+    expected += ["oracle+site+amodal+ue_body+ue_image", "noisy_mild", "noisy_mild+all+no_recall"]
+    expected += ["noisy_mild+all"]
     expected += ["noisy_mild+site+all", "noisy_mild+all+coherent", "noisy_mild+all+hedged"]
     expected += ["noisy_mild+all+exact_gps", "gps_los", "gps_los_exact", "noisy_mild+all+los_only"]
     assert names == expected

@@ -20,6 +20,9 @@ def test_build_a_sample(tiny_dataset, tmp_path, capsys):
     assert "objects (" in text and "triangles" in text and "time per stage" in text
     d = json.loads((out / "twin.json").read_text())
     assert d["info"]["source"]["index"] == 2 and d["info"]["perception"] == "oracle"
+    # missed static objects recalled from the 2 latest earlier samples (the oracle misses none)
+    assert d["info"]["source"]["recall"] == {"frames": 2, "recalled": []}
+    assert "recall" in text
     for f in ("twin.glb", "points.npz", "sionna/scene.xml", "meshes/ground.ply"):
         assert (out / f).is_file()
 
@@ -30,6 +33,8 @@ def test_build_a_sample(tiny_dataset, tmp_path, capsys):
         (["--index", "99"], "no sample with index 99"),
         ([], "needs --index"),
         (["--perception", "noisy", "--noise", "extreme", "--index", "1"], "extreme"),
+        (["--index", "1", "--recall-frames", "-1"], "--recall-frames must be >= 0"),
+        (["--index", "1", "--recall-frames", "2", "--site-twin", "s"], "a site twin's static"),
     ],
 )
 def test_bad_dataset_arguments(tiny_dataset, tmp_path, capsys, argv, message):
@@ -60,6 +65,19 @@ def test_bad_photo_arguments(tiny_dataset, tmp_path, capsys):
                 "oracle",
             ],
             "needs the ground-truth sidecars",
+        ),
+        (
+            [
+                "--image",
+                str(wrong),
+                "--ue-gps",
+                "33.4,-111.9",
+                "--site",
+                site,
+                "--recall-frames",
+                "2",
+            ],
+            "--image has none to recall from",
         ),
     ]
     for argv, message in cases:
