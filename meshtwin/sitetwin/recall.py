@@ -151,7 +151,8 @@ def recall_for_row(
         The row's perception.
     frames : int
         Earlier rows to recall from (>= 1): the latest rows whose sample index is below the
-        row's (no look-ahead; with none the perception is returned unchanged).
+        row's (no look-ahead, as :func:`meshtwin.sitetwin.frames.rows_before` with
+        ``latest=True``; with none the perception is returned unchanged).
     perceive_row : callable
         ``perceive_row(r) -> PerceptionResult``: the same backend's perception of row ``r``.
 
@@ -160,13 +161,10 @@ def recall_for_row(
     (PerceptionResult, list of str)
         See :func:`recall_static`.
     """
-    from meshtwin.sitetwin.frames import rows_before
-
     if isinstance(frames, bool) or int(frames) < 1:
         raise ValueError(f"recall_for_row: frames must be an integer >= 1, got {frames!r}")
-    idx = np.asarray(index)
-    here = int(idx[row])
-    if not np.any(idx < here):
-        return perceived, []
-    rows = rows_before(idx, before=here, num_frames=int(frames), latest=True)[::-1]
+    idx = np.asarray(index, dtype=np.int64).reshape(-1)
+    order = np.argsort(idx, kind="stable")
+    earlier = order[idx[order] < int(idx[row])]  # recorded before the row, oldest first
+    rows = earlier[-int(frames) :][::-1] if earlier.size else earlier
     return recall_static(perceived, [perceive_row(int(r)) for r in rows])
