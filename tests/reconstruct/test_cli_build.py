@@ -49,36 +49,13 @@ def test_bad_photo_arguments(tiny_dataset, tmp_path, capsys):
     Image.fromarray(np.zeros((10, 20, 3), np.uint8)).save(wrong)
     junk = tmp_path / "junk.jpg"
     junk.write_bytes(b"not an image")
+    photo = ["--image", str(wrong), "--ue-gps", "33.4,-111.9", "--site", site]
     cases = [
-        (["--image", str(wrong), "--ue-gps", "33.4,-111.9", "--site", site], "is 20x10 px"),
+        (photo, "is 20x10 px"),
         (["--image", str(junk), "--ue-gps", "33.4,-111.9", "--site", site], "cannot be read"),
         (["--image", str(wrong), "--site", site], "--ue-gps"),
-        (
-            [
-                "--image",
-                str(wrong),
-                "--ue-gps",
-                "33.4,-111.9",
-                "--site",
-                site,
-                "--perception",
-                "oracle",
-            ],
-            "needs the ground-truth sidecars",
-        ),
-        (
-            [
-                "--image",
-                str(wrong),
-                "--ue-gps",
-                "33.4,-111.9",
-                "--site",
-                site,
-                "--recall-frames",
-                "2",
-            ],
-            "--image has none to recall from",
-        ),
+        ([*photo, "--perception", "oracle"], "needs the ground-truth sidecars"),
+        ([*photo, "--recall-frames", "2"], "--image has none to recall from"),
     ]
     for argv, message in cases:
         assert main(["build", *argv, "--out", str(tmp_path / "o")]) == 2, argv
