@@ -272,8 +272,9 @@ def perceive(
     try:
         if image is not None:
             return _perceive_photo(image, ue_gps, site, perception, models, t0)
-        inputs = _perceive_sample(dataset, index, site, perception, noise, seed, models, t0)
-        return _with_recall(inputs, recall_frames, noise, seed, models) if recall_frames else inputs
+        return _perceive_sample(
+            dataset, index, site, perception, (noise, seed, recall_frames), models, t0
+        )
     except PerceptionError as err:
         raise BuildError(str(err)) from None
 
@@ -330,11 +331,12 @@ def _perceive_sample(
     index: int | None,
     site_file: PathLike | None,
     perception: str | None,
-    noise: str,
-    seed: int,
+    draw: tuple[str, int, int],
     models: OnnxModelFiles | None,
     t0: float,
 ) -> BuildInputs:
+    """``draw``: the noisy backend's preset and seed, and the number of earlier rows to recall
+    missed static objects from (0: none)."""
     from meshtwin.data import read_dataset
 
     if index is None:
@@ -361,10 +363,15 @@ def _perceive_sample(
     t1 = time.perf_counter()
     backend = perception or "oracle"
     shape = rgb.shape[:2]
-    if backend in ("oracle", "noisy"):
-        result = _sidecar_perception(ds, row, backend, noise, seed, shape)
-    else:
-        result = _onnx_perception(models, ds.site).run(rgb)
+    noise, seed, recall_frames = draw
+    model = None if backend in ("oracle", "noisy") else _onnx_perception(models, ds.site)
+
+    def perceive_row(r: int, row_seed: int) -> PerceptionResult:
+        if model is not None:
+            return model.run(read_image(ds[r].image_path, ds.site))
+        return _sidecar_perception(ds, r, backend, noise, row_seed, shape)
+
+    result = perceive_row(row, seed)
     t2 = time.perf_counter()
     source = {
         "dataset": str(Path(dataset).resolve()),
@@ -372,36 +379,19 @@ def _perceive_sample(
         "perception": backend if backend != "noisy" else f"noisy:{noise}",
         "site": ds.site.to_dict(),
     }
-    track = np.asarray(sample.ue_latlon_deg, dtype=np.float64).reshape(-1, 2)
-    return BuildInputs(
-        result, ds.site, track[-1], source, {"load": t1 - t0, "perception": t2 - t1}, track
-    )
+    timings = {"load": t1 - t0, "perception": t2 - t1}
+    if recall_frames:
+        from meshtwin.sitetwin.recall import recall_for_row
 
-
-def _with_recall(inputs: BuildInputs, frames: int, noise: str, seed: int, models) -> BuildInputs:
-    """``inputs`` of a dataset sample with the static objects its perception missed recalled
-    from earlier samples, perceived by the same backend."""
-    from meshtwin.data import read_dataset
-    from meshtwin.sitetwin.recall import recall_for_row
-
-    t0 = time.perf_counter()
-    src = inputs.source
-    ds = read_dataset(src["dataset"], site=inputs.site)
-    row = int(np.nonzero(ds.index == src["index"])[0][0])
-    backend = src["perception"].split(":")[0]
-    shape = inputs.perception.depth_m.shape
-    model = _onnx_perception(models, ds.site) if backend == "onnx" else None
-
-    def earlier(r: int) -> PerceptionResult:
-        if model is not None:
-            return model.run(read_image(ds[r].image_path, ds.site))
         # each earlier sample its own noise draw (the sample itself was perceived with ``seed``)
-        return _sidecar_perception(ds, r, backend, noise, seed + 1 + int(ds.index[r]), shape)
+        def earlier(r: int) -> PerceptionResult:
+            return perceive_row(r, seed + 1 + int(ds.index[r]))
 
-    per, notes = recall_for_row(ds.index, row, inputs.perception, frames, earlier)
-    source = {**src, "recall": {"frames": int(frames), "recalled": notes}}
-    timings = {**inputs.timings_s, "recall": time.perf_counter() - t0}
-    return dataclasses.replace(inputs, perception=per, source=source, timings_s=timings)
+        result, notes = recall_for_row(ds.index, row, result, recall_frames, earlier)
+        source["recall"] = {"frames": int(recall_frames), "recalled": notes}
+        timings["recall"] = time.perf_counter() - t2
+    track = np.asarray(sample.ue_latlon_deg, dtype=np.float64).reshape(-1, 2)
+    return BuildInputs(result, ds.site, track[-1], source, timings, track)
 
 
 def build_and_save(

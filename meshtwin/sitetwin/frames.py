@@ -7,57 +7,9 @@ in recording order).
 
 from __future__ import annotations
 
-import numpy as np
-from numpy.typing import NDArray
+from meshtwin.sitetwin.rows import rows_before
 
 __all__ = ["perceive_rows", "rows_before", "site_twin_for_dataset"]
-
-
-def rows_before(
-    index: NDArray, before: int | None = None, num_frames: int | None = None, latest: bool = False
-) -> NDArray:
-    """Rows of a dataset usable for a site twin: sample index below ``before``.
-
-    Parameters
-    ----------
-    index : ndarray of int, shape (num_samples,)
-        The dataset's sample indices (``Dataset.index``).
-    before : int, optional
-        Only rows whose sample index is strictly below this (the sample to predict); None: all.
-    num_frames : int, optional
-        At most this many rows (>= 1); None: all that qualify.
-    latest : bool
-        Take the ``num_frames`` most recent qualifying rows instead of the first ones.
-
-    Returns
-    -------
-    ndarray of int, shape (n,)
-        Rows (0-based positions into the dataset), in sample-index order.
-
-    Raises
-    ------
-    ValueError
-        ``num_frames`` < 1, or no row qualifies.
-
-    Examples
-    --------
-    >>> rows_before(np.array([5, 6, 7, 8]), before=7).tolist()
-    [0, 1]
-    >>> rows_before(np.array([5, 6, 7, 8]), num_frames=2, latest=True).tolist()
-    [2, 3]
-    """
-    idx = np.asarray(index, dtype=np.int64).reshape(-1)
-    if num_frames is not None and int(num_frames) < 1:
-        raise ValueError(f"the number of frames must be >= 1, got {num_frames}")
-    order = np.argsort(idx, kind="stable")
-    if before is not None:
-        order = order[idx[order] < int(before)]
-    if order.size == 0:
-        where = f" with a sample index below {before}" if before is not None else ""
-        raise ValueError(f"no frames{where} to build the site twin from")
-    if num_frames is not None:
-        order = order[-int(num_frames) :] if latest else order[: int(num_frames)]
-    return order
 
 
 def perceive_rows(

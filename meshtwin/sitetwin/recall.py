@@ -28,6 +28,7 @@ import numpy as np
 
 from meshtwin.perception.base import Instance, PerceptionError, PerceptionResult, boxes_from_masks
 from meshtwin.sitetwin.fusion import DYNAMIC_CLASSES
+from meshtwin.sitetwin.rows import rows_before
 
 __all__ = [
     "RECALL_MIN_PIXELS",
@@ -74,7 +75,7 @@ def recall_static(
     earlier : sequence of PerceptionResult
         Perceptions of earlier frames of the same camera, the most recent first (only frames
         recorded before ``frame``: the caller's rule, see
-        :func:`meshtwin.sitetwin.frames.rows_before`).
+        :func:`meshtwin.sitetwin.rows.rows_before`).
 
     Returns
     -------
@@ -151,7 +152,7 @@ def recall_for_row(
         The row's perception.
     frames : int
         Earlier rows to recall from (>= 1): the latest rows whose sample index is below the
-        row's (no look-ahead, as :func:`meshtwin.sitetwin.frames.rows_before` with
+        row's (no look-ahead, as :func:`meshtwin.sitetwin.rows.rows_before` with
         ``latest=True``; with none the perception is returned unchanged).
     perceive_row : callable
         ``perceive_row(r) -> PerceptionResult``: the same backend's perception of row ``r``.
@@ -164,7 +165,7 @@ def recall_for_row(
     if isinstance(frames, bool) or int(frames) < 1:
         raise ValueError(f"recall_for_row: frames must be an integer >= 1, got {frames!r}")
     idx = np.asarray(index, dtype=np.int64).reshape(-1)
-    order = np.argsort(idx, kind="stable")
-    earlier = order[idx[order] < int(idx[row])]  # recorded before the row, oldest first
-    rows = earlier[-int(frames) :][::-1] if earlier.size else earlier
+    if not np.any(idx < idx[row]):
+        return perceived, []  # cold start: nothing recorded before the row
+    rows = rows_before(idx, before=int(idx[row]), num_frames=int(frames), latest=True)[::-1]
     return recall_static(perceived, [perceive_row(int(r)) for r in rows])
