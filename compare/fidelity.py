@@ -1,6 +1,7 @@
 """Fidelity ladder: where the twin's beam choice loses against the best possible one.
 
-On the same N samples of one synthetic dataset (a fixed, seeded, evenly spread choice), each
+On the same N samples of one synthetic dataset (a fixed, seeded, evenly spread choice, or with
+--test-split the test samples a benchmark run scored on its scenario), each
 row ranks the 64 L2 beams and is scored against the measured (noisy) powers: ``ceiling`` (the
 noise-free true beam powers), ``true_world`` (the generator's true scene re-traced with the mesh
 twin's solver settings; needs --scenario), ``oracle`` and ``noisy_mild`` (per-frame mesh twins
@@ -11,6 +12,8 @@ Writes OUT/fidelity.json and OUT/fidelity.md and prints the table.
 
     .venv/bin/python compare/fidelity.py runs/demo/data/synth31 --samples 20 --out runs/fid \\
         --scenario scenes/synth31.json
+    .venv/bin/python compare/fidelity.py runs/demo/data/synth33 --test-split \\
+        runs/demo/results.json --out runs/fid33 --rows ceiling,noisy_mild+all
 """
 
 from __future__ import annotations
@@ -27,12 +30,20 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "data_dir", metavar="DATA_DIR", help="dataset folder written by `meshtwin synth`"
     )
-    p.add_argument(
+    which = p.add_mutually_exclusive_group(required=True)
+    which.add_argument(
         "--samples",
         type=int,
-        required=True,
         metavar="N",
-        help="samples evaluated by every row (at most the dataset's size)",
+        help="samples evaluated by every row: a seeded, evenly spread choice (at most the "
+        "dataset's size)",
+    )
+    which.add_argument(
+        "--test-split",
+        metavar="RESULTS_JSON",
+        help="evaluate exactly the test samples that a benchmark run scored on this dataset's "
+        "scenario (read from the run's results.json), so that the ladder's rows compare with "
+        "the benchmark's table",
     )
     p.add_argument("--out", required=True, help="output folder (fidelity.json, fidelity.md)")
     p.add_argument(
@@ -85,22 +96,29 @@ def main(argv=None) -> int:
     from meshtwin.benchmark.fidelity import (
         FidelityError,
         FidelitySettings,
+        benchmark_test_rows,
         fidelity_markdown,
+        open_synthetic_dataset,
         run_ladder,
         write_fidelity,
     )
 
     t0 = time.perf_counter()
     rows = None if a.rows is None else tuple(r.strip() for r in a.rows.split(",") if r.strip())
-    settings = FidelitySettings(
-        samples=a.samples,
-        max_depth=a.max_depth,
-        samples_per_src=a.rays,
-        seed=a.seed,
-        rows=rows,
-        subcarriers=a.subcarriers,
-    )
     try:
+        chosen = None
+        if a.test_split is not None:
+            ds, _ = open_synthetic_dataset(a.data_dir)
+            chosen = tuple(benchmark_test_rows(a.test_split, ds.site.name, len(ds)).tolist())
+        settings = FidelitySettings(
+            samples=a.samples,
+            max_depth=a.max_depth,
+            samples_per_src=a.rays,
+            seed=a.seed,
+            rows=rows,
+            subcarriers=a.subcarriers,
+            dataset_rows=chosen,
+        )
         record = run_ladder(
             a.data_dir, settings, a.scenario, log=lambda m: print(m, file=sys.stderr, flush=True)
         )

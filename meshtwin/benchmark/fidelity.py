@@ -79,6 +79,8 @@ from numpy.typing import NDArray
 from meshtwin.benchmark.fidelity_inputs import (
     CONDITIONS,
     FidelityError,
+    FidelitySettings,
+    benchmark_test_rows,
     choose_rows,
     open_synthetic_dataset,
     sample_conditions,
@@ -99,6 +101,7 @@ __all__ = [
     "FidelityError",
     "FidelitySettings",
     "LadderRow",
+    "benchmark_test_rows",
     "choose_rows",
     "fidelity_markdown",
     "get_row",
@@ -114,45 +117,6 @@ __all__ = [
     "true_world_scenario",
     "write_fidelity",
 ]
-
-
-@dataclasses.dataclass(frozen=True)
-class FidelitySettings:
-    """What the ladder evaluates and with which solver settings.
-
-    Attributes
-    ----------
-    samples : int
-        Samples N of the dataset evaluated by every row (1 .. dataset size).
-    max_depth : int
-        Mesh-mode interactions per path (the benchmark's ``mesh_max_depth``; also ``true_world``).
-    samples_per_src : int
-        Mesh-mode rays per source (the benchmark's ``mesh_samples_per_src``; also ``true_world``).
-    seed : int
-        Seed of the sample choice and base seed of the noisy perception.
-    noise : str
-        Noise preset of the ``noisy_mild`` row.
-    rows : tuple of str or None
-        Rows to evaluate, in ladder order; None: every registered row.
-    subcarriers : int or None
-        Frequencies the twin rows' mesh mode averages beam powers over (as the receiver
-        measures); None: the benchmark's default (32, the default scenarios' wideband
-        receiver); 1 for a narrowband dataset such as the harsh set's.
-    """
-
-    samples: int
-    max_depth: int = 2
-    samples_per_src: int = 50_000
-    seed: int = 0
-    noise: str = "mild"
-    rows: tuple[str, ...] | None = None
-    subcarriers: int | None = None
-
-    def __post_init__(self) -> None:
-        for key, lo, hi in (("max_depth", 0, 6), ("samples_per_src", 1, 10_000_000)):
-            v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
-                raise FidelityError(f"{key}: expected an integer in [{lo}, {hi}], got {v!r}")
 
 
 @dataclasses.dataclass(eq=False)
@@ -467,7 +431,8 @@ def _settings_record(ctx: FidelityContext, scenario_file, names, skipped) -> dic
         "scenario": ctx.ds.site.name,
         "scenario_file": None if scenario_file is None else str(Path(scenario_file).resolve()),
         "dataset_samples": len(ctx.ds),
-        "samples": ctx.settings.samples,
+        "samples": int(ctx.rows.size),
+        "sample_choice": "seeded" if ctx.settings.dataset_rows is None else "given rows",
         "seed": ctx.settings.seed,
         "noise": ctx.settings.noise,
         "mesh": mesh,
@@ -523,7 +488,12 @@ def ladder_context(
     """
     ds, summary = open_synthetic_dataset(data_dir)
     scenario = None if scenario_file is None else scenario_for_dataset(scenario_file, ds, summary)
-    rows = choose_rows(len(ds), settings.samples, settings.seed)
+    if settings.dataset_rows is None:
+        rows = choose_rows(len(ds), settings.samples, settings.seed)
+    else:
+        rows = np.unique(np.asarray(settings.dataset_rows, dtype=np.int64))
+        if rows[0] < 0 or rows[-1] >= len(ds):
+            raise FidelityError(f"dataset rows must lie in [0, {len(ds) - 1}], got {rows[-1]}")
     sidecars = {
         int(r): json.loads((ds.sidecar_paths[r] / "sample.json").read_text(encoding="utf-8"))
         for r in rows

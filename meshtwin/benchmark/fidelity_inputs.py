@@ -1,10 +1,11 @@
-"""Inputs of the fidelity ladder (:mod:`meshtwin.benchmark.fidelity`): the synthetic dataset, the
-scenario file it was generated from (checked against it), the choice of samples and their
-ground-truth conditions.
+"""Inputs of the fidelity ladder (:mod:`meshtwin.benchmark.fidelity`): its settings, the
+synthetic dataset, the scenario file it was generated from (checked against it), the choice of
+samples and their ground-truth conditions.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -16,6 +17,8 @@ from meshtwin.benchmark.conditions import CONDITIONS, conditions_of
 __all__ = [
     "CONDITIONS",
     "FidelityError",
+    "FidelitySettings",
+    "benchmark_test_rows",
     "choose_rows",
     "open_synthetic_dataset",
     "sample_conditions",
@@ -25,6 +28,54 @@ __all__ = [
 
 class FidelityError(ValueError):
     """Bad input of the fidelity ladder (the one-line message says what and where)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class FidelitySettings:
+    """What the ladder evaluates and with which solver settings.
+
+    Attributes
+    ----------
+    samples : int or None
+        Samples N of the dataset evaluated by every row (1 .. dataset size), a seeded, evenly
+        spread choice (:func:`choose_rows`); None with ``dataset_rows``.
+    max_depth : int
+        Mesh-mode interactions per path (the benchmark's ``mesh_max_depth``; also ``true_world``).
+    samples_per_src : int
+        Mesh-mode rays per source (the benchmark's ``mesh_samples_per_src``; also ``true_world``).
+    seed : int
+        Seed of the sample choice and base seed of the noisy perception.
+    noise : str
+        Noise preset of the ``noisy_mild`` row.
+    rows : tuple of str or None
+        Rows to evaluate, in ladder order; None: every registered row.
+    subcarriers : int or None
+        Frequencies the twin rows' mesh mode averages beam powers over (as the receiver
+        measures); None: the benchmark's default (32, the default scenarios' wideband
+        receiver); 1 for a narrowband dataset such as the harsh set's.
+    dataset_rows : tuple of int or None
+        Evaluate exactly these dataset rows (0-based; e.g. a benchmark run's test split,
+        :func:`benchmark_test_rows`) instead of ``samples`` chosen ones.
+    """
+
+    samples: int | None = None
+    max_depth: int = 2
+    samples_per_src: int = 50_000
+    seed: int = 0
+    noise: str = "mild"
+    rows: tuple[str, ...] | None = None
+    subcarriers: int | None = None
+    dataset_rows: tuple[int, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if (self.samples is None) == (self.dataset_rows is None):
+            raise FidelityError("give either the number of samples or the dataset rows, not both")
+        if self.dataset_rows is not None and len(self.dataset_rows) == 0:
+            raise FidelityError("dataset_rows: expected at least one row")
+        for key, lo, hi in (("max_depth", 0, 6), ("samples_per_src", 1, 10_000_000)):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
+                raise FidelityError(f"{key}: expected an integer in [{lo}, {hi}], got {v!r}")
 
 
 def open_synthetic_dataset(data_dir: str | Path):
@@ -85,6 +136,58 @@ def choose_rows(num_rows: int, n: int, seed: int) -> NDArray:
         raise FidelityError(f"--samples {n}: the dataset has only {num_rows} samples")
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 71]))
     return np.array([int(rng.choice(b)) for b in np.array_split(np.arange(num_rows), n)])
+
+
+def benchmark_test_rows(results_file: str | Path, scenario: str, num_rows: int) -> NDArray:
+    """The test rows of one scenario in a benchmark run (``results.json``'s
+    ``scenarios[scenario]["test_rows"]``), to run the ladder on the samples the benchmark scored.
+
+    Parameters
+    ----------
+    results_file : path-like
+        A benchmark run's ``results.json``.
+    scenario : str
+        The dataset's scenario name (``"synth33"``).
+    num_rows : int
+        The dataset's number of samples (every test row must lie below it).
+
+    Returns
+    -------
+    ndarray of int, shape (n,)
+        Sorted dataset rows (0-based).
+
+    Raises
+    ------
+    FidelityError
+        Unreadable file, no such scenario in the run, a run that did not record its test rows
+        (written before they were recorded), or rows outside the dataset (another dataset).
+    """
+    path = Path(results_file)
+    try:
+        record = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as err:
+        raise FidelityError(f"--test-split {path}: cannot be read: {err}") from None
+    scenarios = record.get("scenarios") if isinstance(record, dict) else None
+    if not isinstance(scenarios, dict):
+        raise FidelityError(f"--test-split {path}: not a benchmark results.json (no 'scenarios')")
+    if scenario not in scenarios:
+        raise FidelityError(
+            f"--test-split {path}: the run has no scenario {scenario!r} "
+            f"(it has {', '.join(sorted(scenarios))})"
+        )
+    rows = scenarios[scenario].get("test_rows")
+    if not isinstance(rows, list) or not rows:
+        raise FidelityError(
+            f"--test-split {path}: scenarios[{scenario!r}] has no test_rows (a run written "
+            "before the benchmark recorded its split; rerun it)"
+        )
+    out = np.array(sorted(int(r) for r in rows), dtype=np.int64)
+    if out[0] < 0 or out[-1] >= num_rows:
+        raise FidelityError(
+            f"--test-split {path}: test rows run up to {int(out[-1])}, the dataset has "
+            f"{num_rows} samples (the run was on another dataset)"
+        )
+    return out
 
 
 def _first_difference(a, b, key: str = "") -> str | None:

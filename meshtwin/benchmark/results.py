@@ -2,7 +2,7 @@
 
 Shape (extra keys are kept and allowed)::
 
-    {"scenarios": {name: {"seen": bool, "n_test": int}},
+    {"scenarios": {name: {"seen": bool, "n_test": int, "test_rows": [row, ...]}},
      "dba": {method: {scenario: x, "overall": x}}, "dba_std": {...},
      "l1_accuracy": {method: {"top1": x, "top2": x}}, "l1_accuracy_std": {...},
      "l2_power_loss_db": {method: {scenario: {"p50": [t1, t2, t3], "p95": [t1, t2, t3]}}},
@@ -79,7 +79,8 @@ class Results:
     Attributes
     ----------
     scenarios : dict
-        ``{name: {"seen": bool, "n_test": int}}``.
+        ``{name: {"seen": bool, "n_test": int, "test_rows": [int, ...]}}`` (``test_rows``: the
+        scored dataset rows, 0-based; absent in runs before it was recorded).
     dba, dba_std, l1_accuracy, l1_accuracy_std, l2_power_loss_db, l2_topk_accuracy : dict
         ``{method: cell}`` (see the module docstring).
     method_seconds_per_test_sample : dict

@@ -123,7 +123,12 @@ def run_benchmark(
     by_condition = dba_by_condition(data, ranked, sample_conditions(data))
     results = Results(
         scenarios={
-            s.name: {"seen": bool(s.seen), "n_test": int(s.test.size)} for s in data.scenarios
+            s.name: {
+                "seen": bool(s.seen),
+                "n_test": int(s.test.size),
+                "test_rows": sorted(int(r) for r in s.test),
+            }
+            for s in data.scenarios
         },
         **scores,
         method_seconds_per_test_sample={r.name: r.seconds_per_test_sample for r in ranked},

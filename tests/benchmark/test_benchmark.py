@@ -329,3 +329,36 @@ def test_a_rerun_resumes_from_the_kept_stages_with_the_same_results(tiny_run, tm
     )
     assert fresh["resumed_stages"] == []
     assert fresh["dba"] == {m: results["dba"][m] for m in methods}
+
+
+def test_the_fidelity_ladder_scores_the_benchmarks_test_split_alike(tiny_run, tmp_path, capsys):
+    """results.json records each scenario's test rows; the ladder run on them (--test-split)
+    scores the same samples, so its ceiling and GPS-LoS rows equal the benchmark's cells."""
+    out, _, _ = tiny_run
+    on_disk = json.loads((out / "results.json").read_text())
+    script = _script("fidelity")
+    for name, entry in on_disk["scenarios"].items():
+        assert len(entry["test_rows"]) == entry["n_test"]
+        assert entry["test_rows"] == sorted(set(entry["test_rows"]))
+        argv = [str(out / "data" / name), "--test-split", str(out / "results.json")]
+        argv += ["--rows", "ceiling,gps_los", "--out", str(tmp_path / name)]
+        assert script.main(argv) == 0
+        ladder = json.loads((tmp_path / name / "fidelity.json").read_text())
+        assert [s["row"] for s in ladder["samples"]] == entry["test_rows"]
+        by = {r["name"]: r["dba"] for r in ladder["rows"]}
+        for method in ("ceiling", "gps_los"):
+            assert by[method] == pytest.approx(on_disk["dba"][method][name], abs=1e-12), method
+    capsys.readouterr()
+    # a run without recorded rows, or on another scenario, is refused in one line
+    old = {**on_disk, "scenarios": {"synth31": {"seen": False, "n_test": 3}}}
+    (tmp_path / "old.json").write_text(json.dumps(old))
+    for results, text in ((tmp_path / "old.json", "no test_rows"), (out / "nope.json", "cannot")):
+        argv = [str(out / "data" / "synth31"), "--test-split", str(results)]
+        assert script.main([*argv, "--out", str(tmp_path / "x")]) == 2
+        err = capsys.readouterr().err.strip()
+        assert text in err and "\n" not in err, err
+    on_other = {**on_disk, "scenarios": {"synth32": on_disk["scenarios"]["synth32"]}}
+    (tmp_path / "other.json").write_text(json.dumps(on_other))
+    argv = [str(out / "data" / "synth31"), "--test-split", str(tmp_path / "other.json")]
+    assert script.main([*argv, "--out", str(tmp_path / "x")]) == 2
+    assert "has no scenario 'synth31'" in capsys.readouterr().err

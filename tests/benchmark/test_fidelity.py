@@ -294,3 +294,21 @@ def test_a_row_is_one_registration(tiny_dataset):
             register_row("x", after="nope")(_rev)
     finally:
         fidelity._LADDER[:] = [r for r in fidelity._LADDER if r.name != "test_reversed_ceiling"]
+
+
+def test_given_dataset_rows_are_evaluated_exactly(tiny_dataset):
+    record = run_ladder(
+        tiny_dataset, FidelitySettings(dataset_rows=(2, 0), rows=("ceiling",)), log=lambda _: None
+    )
+    assert [s["row"] for s in record["samples"]] == [0, 2]
+    assert record["settings"]["samples"] == 2
+    assert record["settings"]["sample_choice"] == "given rows"
+    for bad, text in (
+        ({}, "either"),
+        ({"samples": 2, "dataset_rows": (0,)}, "not both"),
+        ({"dataset_rows": ()}, "at least one"),
+    ):
+        with pytest.raises(FidelityError, match=text):
+            FidelitySettings(**bad)
+    with pytest.raises(FidelityError, match=r"must lie in \[0, 2\]"):
+        ladder_context(tiny_dataset, FidelitySettings(dataset_rows=(3,)), log=lambda _: None)
