@@ -42,8 +42,10 @@ __all__ = [
     "build_rt_scene",
     "builtin_scene_path",
     "edit_rt_scene",
+    "first_objects",
     "move_objects",
     "path_kind",
+    "path_kinds",
     "ray_cast",
     "read_xml_shapes",
     "trace",
@@ -149,6 +151,29 @@ class TracedPaths:
     def num_paths(self) -> int:
         """Number of paths."""
         return int(self.delay_s.size)
+
+
+def path_kinds(interactions: NDArray) -> tuple[str, ...]:
+    """:func:`path_kind` of every row of :attr:`TracedPaths.interactions` (num_paths, max_depth),
+    each distinct row spelled once (a trace has thousands of paths of a few kinds)."""
+    flags = np.asarray(interactions)
+    if flags.shape[0] == 0 or flags.shape[1] == 0:
+        return ("LoS",) * flags.shape[0]
+    rows, inverse = np.unique(flags, axis=0, return_inverse=True)
+    kinds = [path_kind(r) for r in rows]
+    return tuple(kinds[i] for i in inverse.reshape(-1))
+
+
+def first_objects(objects: NDArray, names: list[str]) -> tuple[str, ...]:
+    """Name of the first object each path hits ("" for none): ``objects`` (num_paths, max_depth)
+    indices into ``names`` (:attr:`TracedPaths.objects`, -1 for none)."""
+    idx = np.asarray(objects)
+    if idx.size == 0:
+        return ("",) * idx.shape[0]
+    hit = idx >= 0
+    first = idx[np.arange(len(idx)), hit.argmax(axis=1)]
+    table = [*names, ""]
+    return tuple(table[int(k)] for k in np.where(hit.any(axis=1), first, -1))
 
 
 def path_kind(flags) -> str:

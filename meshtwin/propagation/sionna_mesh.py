@@ -194,12 +194,7 @@ class MeshSimulator:
         paths = _rt.trace(
             self.rts, ue, self.twin.bs.position_m, self.twin.bs.heading_deg, self.config.trace
         )
-        names = [o.name for o in self.objects]
-        first = (
-            [next((names[int(k)] for k in row if k >= 0), "") for row in paths.objects]
-            if paths.num_paths
-            else []
-        )
+        first = _rt.first_objects(paths.objects, [o.name for o in self.objects])
         # per-path amplitude gain: product over bounces of the gains of the objects hit
         path_gain = (
             np.prod(self.object_gain[np.where(paths.objects >= 0, paths.objects, -1)], axis=1)
@@ -216,8 +211,8 @@ class MeshSimulator:
             path_azimuth_deg=paths.azimuth_deg,
             path_power=power,
             path_delay_s=paths.delay_s,
-            path_kind=tuple(_rt.path_kind(f) for f in paths.interactions),
-            path_object=tuple(first),
+            path_kind=_rt.path_kinds(paths.interactions),
+            path_object=first,
             mode="mesh",
             path_vertices_m=paths.path_vertices(),
             path_coefficients=coefficients,
