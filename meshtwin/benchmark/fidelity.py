@@ -492,8 +492,11 @@ def ladder_context(
         rows = choose_rows(len(ds), settings.samples, settings.seed)
     else:
         rows = np.unique(np.asarray(settings.dataset_rows, dtype=np.int64))
-        if rows[0] < 0 or rows[-1] >= len(ds):
-            raise FidelityError(f"dataset rows must lie in [0, {len(ds) - 1}], got {rows[-1]}")
+        bad = rows[(rows < 0) | (rows >= len(ds))]
+        if bad.size:
+            raise FidelityError(
+                f"dataset rows must lie in [0, {len(ds) - 1}], got {', '.join(map(str, bad))}"
+            )
     sidecars = {
         int(r): json.loads((ds.sidecar_paths[r] / "sample.json").read_text(encoding="utf-8"))
         for r in rows

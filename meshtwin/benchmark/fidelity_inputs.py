@@ -68,8 +68,10 @@ class FidelitySettings:
     dataset_rows: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
-        if (self.samples is None) == (self.dataset_rows is None):
-            raise FidelityError("give either the number of samples or the dataset rows, not both")
+        if self.samples is None and self.dataset_rows is None:
+            raise FidelityError("give the number of samples (--samples) or the dataset rows")
+        if self.samples is not None and self.dataset_rows is not None:
+            raise FidelityError("give the number of samples or the dataset rows, not both")
         if self.dataset_rows is not None and len(self.dataset_rows) == 0:
             raise FidelityError("dataset_rows: expected at least one row")
         for key, lo, hi in (("max_depth", 0, 6), ("samples_per_src", 1, 10_000_000)):

@@ -304,11 +304,11 @@ def test_given_dataset_rows_are_evaluated_exactly(tiny_dataset):
     assert record["settings"]["samples"] == 2
     assert record["settings"]["sample_choice"] == "given rows"
     for bad, text in (
-        ({}, "either"),
+        ({}, "--samples"),
         ({"samples": 2, "dataset_rows": (0,)}, "not both"),
         ({"dataset_rows": ()}, "at least one"),
     ):
         with pytest.raises(FidelityError, match=text):
             FidelitySettings(**bad)
-    with pytest.raises(FidelityError, match=r"must lie in \[0, 2\]"):
-        ladder_context(tiny_dataset, FidelitySettings(dataset_rows=(3,)), log=lambda _: None)
+    with pytest.raises(FidelityError, match=r"must lie in \[0, 2\], got -1, 3"):
+        ladder_context(tiny_dataset, FidelitySettings(dataset_rows=(3, -1)), log=lambda _: None)
