@@ -15,9 +15,15 @@ back, under the earlier frame's class, where
 * enough of the object is left to mesh (:data:`RECALL_MIN_SHARE` of its earlier pixels, at least
   :data:`RECALL_MIN_PIXELS`).
 
+A detector also confuses classes now and then (the ``noisy`` backend relabels a building a tree
+in 0.6 % of frames at ``mild``): a glass facade meshed as a tree has no reflection. Where every
+one of at least :data:`VOTE_MIN_FRAMES` earlier frames labels a static instance's pixels (depth
+consistent, :data:`RECALL_MIN_SHARE` of them at least) with one other static class, the
+instance takes that class (:func:`vote_static_classes`): the frame is outvoted.
+
 The recalled object's geometry is the frame's own depth on those pixels, so the twin is still
-built from the frame's depth; only the masks come from the past. Only earlier frames are used
-(no look-ahead); with none, the frame is returned unchanged (cold start).
+built from the frame's depth; only the masks and classes come from the past. Only earlier frames
+are used (no look-ahead); with none, the frame is returned unchanged (cold start).
 """
 
 from __future__ import annotations
@@ -34,8 +40,10 @@ __all__ = [
     "RECALL_MIN_PIXELS",
     "RECALL_MIN_SHARE",
     "RECALL_RANGE_TOL",
+    "VOTE_MIN_FRAMES",
     "recall_for_row",
     "recall_static",
+    "vote_static_classes",
 ]
 
 #: Relative depth difference within which the frame sees the earlier frame's surface.
@@ -46,6 +54,10 @@ RECALL_MIN_SHARE = 0.3
 
 #: Least number of such pixels to recall an object.
 RECALL_MIN_PIXELS = 20
+
+#: Earlier frames that must all give a static instance one other static class to relabel it
+#: (with the frame's own vote, a majority of at least 2 to 1).
+VOTE_MIN_FRAMES = 2
 
 
 def _check_frames(frame: PerceptionResult, earlier: Sequence[PerceptionResult]) -> None:
@@ -61,6 +73,77 @@ def _check_frames(frame: PerceptionResult, earlier: Sequence[PerceptionResult]) 
                 f"recall_static: earlier frame {k} has {e.depth_kind!r} depth, the frame "
                 f"{frame.depth_kind!r}: expected the same depth kind"
             )
+
+
+def _earlier_class(frame_region, depth, e: PerceptionResult) -> str | None:
+    """The static class that an earlier frame gives most of a region's depth-consistent pixels
+    (None below :data:`RECALL_MIN_SHARE` of the region)."""
+    e_depth = np.asarray(e.depth_m, dtype=np.float64)[frame_region]
+    with np.errstate(invalid="ignore"):
+        agree = np.abs(depth[frame_region] - e_depth) <= RECALL_RANGE_TOL * e_depth
+    e_cls = {i.instance_id: i.class_name for i in e.instances}
+    ids, counts = np.unique(e.instance_id[frame_region][agree], return_counts=True)
+    votes: dict[str, int] = {}
+    for i, n in zip(ids.tolist(), counts.tolist(), strict=True):
+        c = e_cls.get(int(i))
+        if c is not None and c not in DYNAMIC_CLASSES:
+            votes[c] = votes.get(c, 0) + n
+    if not votes:
+        return None
+    c, n = max(votes.items(), key=lambda kv: kv[1])
+    return c if n >= RECALL_MIN_SHARE * int(frame_region.sum()) else None
+
+
+def vote_static_classes(
+    frame: PerceptionResult, earlier: Sequence[PerceptionResult]
+) -> tuple[PerceptionResult, list[str]]:
+    """The frame's static instances relabelled where the earlier frames outvote their class.
+
+    Parameters
+    ----------
+    frame : PerceptionResult
+    earlier : sequence of PerceptionResult
+        Earlier frames of the same camera (see :func:`recall_static`); with fewer than
+        :data:`VOTE_MIN_FRAMES`, nothing is relabelled.
+
+    Returns
+    -------
+    perception : PerceptionResult
+        ``frame`` with the outvoted instances' classes replaced (masks, depth, ids and scores
+        kept); ``frame`` itself when none was.
+    notes : list of str
+        One line per relabelled instance.
+
+    Raises
+    ------
+    PerceptionError
+        An earlier frame of another size or depth kind.
+    """
+    _check_frames(frame, earlier)
+    if len(earlier) < VOTE_MIN_FRAMES:
+        return frame, []
+    depth = np.asarray(frame.depth_m, dtype=np.float64)
+    out, notes = [], []
+    for obj in frame.instances:
+        region = frame.instance_id == obj.instance_id
+        if obj.class_name in DYNAMIC_CLASSES or int(region.sum()) < RECALL_MIN_PIXELS:
+            out.append(obj)
+            continue
+        votes = {_earlier_class(region, depth, e) for e in earlier}
+        other = votes.pop() if len(votes) == 1 else None  # every earlier frame agrees
+        if other is None or other == obj.class_name:
+            out.append(obj)
+            continue
+        out.append(Instance(obj.instance_id, other, obj.score, obj.box_xyxy_px))
+        notes.append(
+            f"relabelled instance {obj.instance_id} {obj.class_name} -> {other} "
+            f"(all {len(earlier)} earlier frames)"
+        )
+    if not notes:
+        return frame, notes
+    return PerceptionResult(
+        frame.depth_m, frame.instance_id, tuple(out), frame.depth_kind, frame.backend
+    ), notes
 
 
 def recall_static(
@@ -80,21 +163,22 @@ def recall_static(
     Returns
     -------
     perception : PerceptionResult
-        ``frame`` with each recalled object as a new instance (ids above every id of ``frame``,
+        ``frame`` with its outvoted static classes replaced (:func:`vote_static_classes`) and
+        each recalled object as a new instance (ids above every id of ``frame``,
         the earlier frame's class and score); ``frame`` itself when nothing was recalled.
     notes : list of str
-        One line per recalled object (its class, pixels and the earlier frame it came from).
+        One line per relabelled instance, then per recalled object (its class, pixels and the
+        earlier frame it came from).
 
     Raises
     ------
     PerceptionError
         An earlier frame of another size or depth kind.
     """
-    _check_frames(frame, earlier)
+    frame, notes = vote_static_classes(frame, earlier)
     inst = frame.instance_id.copy()
     cls = {i.instance_id: i.class_name for i in frame.instances}
     added: list[Instance] = []
-    notes: list[str] = []
     next_id = max([0, *cls, int(inst.max(initial=0))]) + 1
     depth = np.asarray(frame.depth_m, dtype=np.float64)
     for k, e in enumerate(earlier):

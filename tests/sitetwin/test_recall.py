@@ -107,3 +107,41 @@ def test_a_dataset_row_recalls_from_earlier_rows_only(tiny_ds):
         recall_for_row(tiny_ds.index, row, per, 0, perceive)
     twin = twin_for_sample(tiny_ds, row, "oracle", recall_frames=2)
     assert twin.info["recall"] == {"frames": 2, "recalled": []}
+
+
+def _as(frame, cls):
+    """``frame`` with its wall (building 1) labelled ``cls``."""
+    inst = tuple(
+        Instance(i.instance_id, cls, i.score, i.box_xyxy_px) if i.instance_id == 1 else i
+        for i in frame.instances
+    )
+    return PerceptionResult(frame.depth_m, frame.instance_id, inst, frame.depth_kind, frame.backend)
+
+
+def test_a_wall_labelled_a_tree_is_relabelled_when_the_earlier_frames_agree():
+    frame = _as(_frame(bus=True), "tree")
+    out, notes = recall_static(frame, [_frame(), _frame(bus=True)])
+    cls = {i.instance_id: i.class_name for i in out.instances}
+    assert cls == {1: "building", 7: "bus"}
+    np.testing.assert_array_equal(out.instance_id, frame.instance_id)
+    assert len(notes) == 1 and "tree -> building" in notes[0]
+    # not with one earlier frame, nor when the earlier frames disagree or see another surface
+    for earlier in (
+        [_frame()],
+        [_frame(), _as(_frame(), "tree")],
+        [_frame(), _as(_frame(), "sign")],
+        [_frame(wall_range_m=30.0), _frame(wall_range_m=30.0)],
+    ):
+        got, notes = recall_static(frame, earlier)
+        assert {i.instance_id: i.class_name for i in got.instances}[1] == "tree", earlier
+    # a vehicle's class is never voted
+    bus_as_truck = _frame(bus=True)
+    bus_as_truck = PerceptionResult(
+        bus_as_truck.depth_m,
+        bus_as_truck.instance_id,
+        (bus_as_truck.instances[0], Instance(7, "truck", 0.8, (8, 6, 20, 12))),
+        "range",
+        "noisy",
+    )
+    got, _ = recall_static(bus_as_truck, [_frame(bus=True), _frame(bus=True)])
+    assert {i.instance_id: i.class_name for i in got.instances}[7] == "truck"
