@@ -16,10 +16,11 @@ back, under the earlier frame's class, where
   :data:`RECALL_MIN_PIXELS`).
 
 A detector also confuses classes now and then (the ``noisy`` backend relabels a building a tree
-in 0.6 % of frames at ``mild``): a glass facade meshed as a tree has no reflection. Where every
-one of at least :data:`VOTE_MIN_FRAMES` earlier frames labels a static instance's pixels (depth
-consistent, :data:`RECALL_MIN_SHARE` of them at least) with one other static class, the
-instance takes that class (:func:`vote_static_classes`): the frame is outvoted.
+with a probability of 0.6 % per frame at ``mild``): a glass facade meshed as a tree has no
+reflection. Where every one of at least :data:`VOTE_MIN_FRAMES` earlier frames labels a static
+instance's pixels (depth consistent, :data:`RECALL_MIN_SHARE` of them at least) with one other
+static class, the instance takes that class (:func:`vote_static_classes`): the frame is
+outvoted.
 
 The recalled object's geometry is the frame's own depth on those pixels, so the twin is still
 built from the frame's depth; only the masks and classes come from the past. Only earlier frames
