@@ -76,12 +76,19 @@ def _check_frames(frame: PerceptionResult, earlier: Sequence[PerceptionResult]) 
             )
 
 
-def _earlier_class(frame_region, depth, e: PerceptionResult) -> str | None:
-    """The static class that an earlier frame gives most of a region's depth-consistent pixels
-    (None below :data:`RECALL_MIN_SHARE` of the region)."""
-    e_depth = np.asarray(e.depth_m, dtype=np.float64)[frame_region]
+def _agreement(frame: PerceptionResult, e: PerceptionResult) -> np.ndarray:
+    """(H, W) bool: where the frame's depth agrees with an earlier frame's within
+    :data:`RECALL_RANGE_TOL` (the same surface still in view)."""
+    depth = np.asarray(frame.depth_m, dtype=np.float64)
+    e_depth = np.asarray(e.depth_m, dtype=np.float64)
     with np.errstate(invalid="ignore"):
-        agree = np.abs(depth[frame_region] - e_depth) <= RECALL_RANGE_TOL * e_depth
+        return np.abs(depth - e_depth) <= RECALL_RANGE_TOL * e_depth
+
+
+def _earlier_class(frame_region, agree, e: PerceptionResult) -> str | None:
+    """The static class that an earlier frame gives most of a region's depth-consistent pixels
+    (``agree``: :func:`_agreement`; None below :data:`RECALL_MIN_SHARE` of the region)."""
+    agree = agree[frame_region]
     e_cls = {i.instance_id: i.class_name for i in e.instances}
     ids, counts = np.unique(e.instance_id[frame_region][agree], return_counts=True)
     votes: dict[str, int] = {}
@@ -121,16 +128,20 @@ def vote_static_classes(
         An earlier frame of another size or depth kind.
     """
     _check_frames(frame, earlier)
+    return _vote(frame, earlier, [_agreement(frame, e) for e in earlier])
+
+
+def _vote(frame, earlier, agreements) -> tuple[PerceptionResult, list[str]]:
+    """:func:`vote_static_classes` with the depth agreement of each earlier frame given."""
     if len(earlier) < VOTE_MIN_FRAMES:
         return frame, []
-    depth = np.asarray(frame.depth_m, dtype=np.float64)
     out, notes = [], []
     for obj in frame.instances:
         region = frame.instance_id == obj.instance_id
         if obj.class_name in DYNAMIC_CLASSES or int(region.sum()) < RECALL_MIN_PIXELS:
             out.append(obj)
             continue
-        votes = {_earlier_class(region, depth, e) for e in earlier}
+        votes = {_earlier_class(region, a, e) for e, a in zip(earlier, agreements, strict=True)}
         other = votes.pop() if len(votes) == 1 else None  # every earlier frame agrees
         if other is None or other == obj.class_name:
             out.append(obj)
@@ -176,16 +187,14 @@ def recall_static(
     PerceptionError
         An earlier frame of another size or depth kind.
     """
-    frame, notes = vote_static_classes(frame, earlier)
+    _check_frames(frame, earlier)
+    agreements = [_agreement(frame, e) for e in earlier]  # the depth is the same after the vote
+    frame, notes = _vote(frame, earlier, agreements)
     inst = frame.instance_id.copy()
     cls = {i.instance_id: i.class_name for i in frame.instances}
     added: list[Instance] = []
     next_id = max([0, *cls, int(inst.max(initial=0))]) + 1
-    depth = np.asarray(frame.depth_m, dtype=np.float64)
-    for k, e in enumerate(earlier):
-        e_depth = np.asarray(e.depth_m, dtype=np.float64)
-        with np.errstate(invalid="ignore"):
-            agree = np.abs(depth - e_depth) <= RECALL_RANGE_TOL * e_depth
+    for k, (e, agree) in enumerate(zip(earlier, agreements, strict=True)):
         for obj in e.instances:
             if obj.class_name in DYNAMIC_CLASSES:
                 continue
