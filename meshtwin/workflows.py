@@ -222,6 +222,7 @@ def perceive(
     seed: int = 0,
     models: OnnxModelFiles | None = None,
     recall_frames: int = 0,
+    gps_track_fixes: int = 1,
 ) -> BuildInputs:
     """Resolve a dataset sample or a single photo and run perception on it.
 
@@ -254,6 +255,10 @@ def perceive(
         backend's perception of up to this many of the latest earlier samples
         (:func:`meshtwin.sitetwin.recall.recall_for_row`; 0: none; recorded in
         ``source["recall"]``).
+    gps_track_fixes : int
+        A dataset sample only: place the UE at a constant-velocity fit through up to this many
+        latest GPS fixes of its pass (:func:`meshtwin.ue_track.track_for_row`; 1: its own fix;
+        recorded in ``source["gps_track"]``).
 
     Returns
     -------
@@ -273,7 +278,13 @@ def perceive(
         if image is not None:
             return _perceive_photo(image, ue_gps, site, perception, models, t0)
         return _perceive_sample(
-            dataset, index, site, perception, (noise, seed, recall_frames), models, t0
+            dataset,
+            index,
+            site,
+            perception,
+            (noise, seed, recall_frames, gps_track_fixes),
+            models,
+            t0,
         )
     except PerceptionError as err:
         raise BuildError(str(err)) from None
@@ -331,12 +342,13 @@ def _perceive_sample(
     index: int | None,
     site_file: PathLike | None,
     perception: str | None,
-    draw: tuple[str, int, int],
+    draw: tuple[str, int, int, int],
     models: OnnxModelFiles | None,
     t0: float,
 ) -> BuildInputs:
-    """``draw``: the noisy backend's preset and seed, and the number of earlier rows to recall
-    missed static objects from (0: none)."""
+    """``draw``: the noisy backend's preset and seed, the number of earlier rows to recall
+    missed static objects from (0: none) and the number of the pass's latest GPS fixes to fit
+    the UE position through (1: the sample's own)."""
     from meshtwin.data import read_dataset
 
     if index is None:
@@ -363,7 +375,7 @@ def _perceive_sample(
     t1 = time.perf_counter()
     backend = perception or "oracle"
     shape = rgb.shape[:2]
-    noise, seed, recall_frames = draw
+    noise, seed, recall_frames, gps_track_fixes = draw
     model = None if backend in ("oracle", "noisy") else _onnx_perception(models, ds.site)
 
     def perceive_row(r: int, row_seed: int) -> PerceptionResult:
@@ -390,7 +402,11 @@ def _perceive_sample(
         result, notes = recall_for_row(ds.index, row, result, recall_frames, earlier)
         source["recall"] = {"frames": int(recall_frames), "recalled": notes}
         timings["recall"] = time.perf_counter() - t2
-    track = np.asarray(sample.ue_latlon_deg, dtype=np.float64).reshape(-1, 2)
+    from meshtwin.ue_track import track_for_row
+
+    _, track, track_info = track_for_row(ds, row, gps_track_fixes)
+    if gps_track_fixes > 1:
+        source["gps_track"] = track_info
     return BuildInputs(result, ds.site, track[-1], source, timings, track)
 
 
@@ -448,6 +464,7 @@ def twin_for_sample(
     perceived: PerceptionResult | None = None,
     ue_fix_latlon_deg: ArrayLike | None = None,
     recall_frames: int = 0,
+    gps_track_fixes: int = 1,
 ):
     """Build the twin of one dataset row (synthetic data: oracle or noisy perception).
 
@@ -475,6 +492,10 @@ def twin_for_sample(
         Recall the static objects the row's perception missed from the perceptions of up to
         this many of the latest earlier rows (:func:`meshtwin.sitetwin.recall.recall_for_row`;
         0: none). The notes go to ``twin.info["recall"]``.
+    gps_track_fixes : int
+        Place the UE at a constant-velocity fit through up to this many latest fixes of its pass
+        (:func:`meshtwin.ue_track.track_for_row`; only earlier rows; 1: the row's own fix). The
+        fit's record goes to ``twin.info["gps_track"]``. Ignored with ``ue_fix_latlon_deg``.
 
     Returns
     -------
@@ -497,9 +518,13 @@ def twin_for_sample(
             return sample_perception(ds, r, perception, noise, seed)
 
         per, recall_notes = recall_for_row(ds.index, row, per, recall_frames, earlier)
-    track = np.asarray(ds.ue_latlon_deg[row], dtype=np.float64).reshape(-1, 2)
+    track_info = None
     if ue_fix_latlon_deg is not None:
         track = np.asarray(ue_fix_latlon_deg, dtype=np.float64).reshape(1, 2)
+    else:
+        from meshtwin.ue_track import track_for_row
+
+        _, track, track_info = track_for_row(ds, row, gps_track_fixes)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", TwinWarning)
         twin = build_twin(
@@ -517,6 +542,8 @@ def twin_for_sample(
         )
     if recall_notes is not None:
         twin.info["recall"] = {"frames": int(recall_frames), "recalled": recall_notes}
+    if track_info is not None and gps_track_fixes > 1:
+        twin.info["gps_track"] = track_info
     return twin
 
 

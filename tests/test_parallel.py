@@ -103,6 +103,7 @@ def test_the_twin_tasks_give_the_in_process_results(cluster, tiny_ds):
         meshing=MeshingConfig(completion="amodal", ue_body=True),
         completed=True,
         recall_frames=2,
+        gps_track_fixes=20,
         use_mesh=True,
         frame=True,
         sim_cfg=MeshSimConfig.of(max_depth=1, samples_per_src=5000),

@@ -26,7 +26,10 @@ dataset's measured (noisy) powers. The built-in rows, top (best information) to 
 ``noisy_mild``  the same from the ``noisy`` perception at the ``mild`` preset
 ``noisy_mild+all``  every per-frame completion step, with the static objects the frame's
                 perception missed recalled from the latest earlier frames (the benchmark's
-                ``dt_mesh`` twin); ``noisy_mild+all+no_recall`` the same without the recall;
+                ``dt_mesh`` twin) and the UE placed at a constant-velocity fit through the latest
+                GPS fixes of its pass (:mod:`meshtwin.ue_track`);
+                ``noisy_mild+all+no_recall`` the same without the recall,
+                ``noisy_mild+all+no_track`` without the track fit (the sample's own fix);
                 ``noisy_mild+site+all`` every step on a site twin of the latest earlier frames
 ``noisy_mild+all+coherent``  every completion step, the paths added coherently
 ``noisy_mild+all+hedged``  every completion step, the top 3 chosen for the expected DBA over
@@ -35,6 +38,8 @@ dataset's measured (noisy) powers. The built-in rows, top (best information) to 
                 error-free GPS fix: a diagnosis row (what the GPS error and the UE identification
                 it drives cost the twin), not a method
 ``gps_los``     GPS-LoS, a reference that needs no twin
+``gps_los_track``  GPS-LoS at the ``dt_mesh`` twin's GPS track fit (the same fixes, no image):
+                what the track fit alone gives the GPS-LoS reference
 ``gps_los_exact``  GPS-LoS from the true UE position: what steering at the line of sight alone
                 reaches (a diagnosis row)
 ``noisy_mild+all+los_only``  the ``dt_mesh`` twin's UE position (its direction from the image)
@@ -349,13 +354,19 @@ def _completion_row(
     ranking: str | None = None,
     exact_gps: bool = False,
     recall: bool = False,
+    track: bool | None = None,
 ):
+    """``recall``: the benchmark's recall of missed static objects; ``track``: the benchmark's
+    GPS track fit of the UE position (default: with the recall, both read earlier frames)."""
+    track = recall if track is None else track
+
     def row(ctx: FidelityContext, rows: NDArray) -> NDArray:
         from meshtwin.benchmark.protocol import BenchmarkConfig
 
         noise = ctx.settings.noise
         meshing = _meshing(**fields) if fields else None
-        recall_frames = BenchmarkConfig(scenarios=()).mesh_recall_frames if recall else 0
+        cfg = BenchmarkConfig(scenarios=())
+        recall_frames = cfg.mesh_recall_frames if recall else 0
         return mesh_twin_rankings(
             ctx,
             rows,
@@ -367,6 +378,7 @@ def _completion_row(
             combining=combining,
             ranking=ranking,
             recall_frames=recall_frames,
+            gps_track_fixes=cfg.mesh_gps_track_fixes if track else 1,
         )
 
     return row
@@ -375,7 +387,10 @@ def _completion_row(
 for _suffix, _site, _fields in COMPLETION_STEPS:
     register_row(f"oracle{_suffix}")(_completion_row("oracle", _site, _fields))
 register_row("noisy_mild")(_completion_row("noisy", False, {}))
-register_row("noisy_mild+all+no_recall")(_completion_row("noisy", False, _ALL))
+register_row("noisy_mild+all+no_recall")(_completion_row("noisy", False, _ALL, track=True))
+register_row("noisy_mild+all+no_track")(
+    _completion_row("noisy", False, _ALL, recall=True, track=False)
+)
 register_row("noisy_mild+all")(_completion_row("noisy", False, _ALL, recall=True))
 register_row("noisy_mild+site+all")(_completion_row("noisy", True, _ALL))
 _all_row = functools.partial(_completion_row, "noisy", False, _ALL, recall=True)
@@ -399,6 +414,20 @@ def _gps_los(ctx: FidelityContext, rows: NDArray) -> NDArray:
     return _steer_at_fixes(ctx, np.stack(fixes))
 
 
+def _track_fixes() -> int:
+    from meshtwin.benchmark.protocol import BenchmarkConfig
+
+    return BenchmarkConfig(scenarios=()).mesh_gps_track_fixes
+
+
+@register_row("gps_los_track")
+def _gps_los_track(ctx: FidelityContext, rows: NDArray) -> NDArray:
+    from meshtwin.ue_track import track_for_row
+
+    n = _track_fixes()
+    return _steer_at_fixes(ctx, np.stack([track_for_row(ctx.ds, int(r), n)[0] for r in rows]))
+
+
 @register_row("gps_los_exact")
 def _gps_los_exact(ctx: FidelityContext, rows: NDArray) -> NDArray:
     return _steer_at_fixes(ctx, np.stack([exact_fix_latlon_deg(ctx, r) for r in rows]))
@@ -410,9 +439,11 @@ def _twin_los_only(ctx: FidelityContext, rows: NDArray) -> NDArray:
     from meshtwin.workflows import twin_for_sample
 
     meshing, seed = _meshing(**_ALL), ctx.settings.seed
+    fixes = _track_fixes()
     azimuth = []
     for r in rows:
-        twin = twin_for_sample(ctx.ds, int(r), "noisy", ctx.settings.noise, seed, meshing)
+        noise = ctx.settings.noise
+        twin = twin_for_sample(ctx.ds, int(r), "noisy", noise, seed, meshing, gps_track_fixes=fixes)
         azimuth.append(float(twin.bs.azimuth_deg(np.asarray(twin.ue_position_m)[None])[0]))
     return gps_los_ranking(np.array(azimuth), ctx.ds.site.l2)
 

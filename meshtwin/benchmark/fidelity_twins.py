@@ -27,18 +27,30 @@ def exact_fix_latlon_deg(ctx, row: int) -> NDArray:
     return np.array([float(lat), float(lon)])
 
 
-def _frame_twin(ctx, row: int, perception: str, noise: str, meshing=None, recall_frames=0):
-    """The per-frame twin of one row (recalling missed static objects from earlier rows)."""
+def _frame_twin(
+    ctx, row: int, perception: str, noise: str, meshing=None, recall_frames=0, track_fixes=1
+):
+    """The per-frame twin of one row (recalling missed static objects from earlier rows, its UE
+    fitted through the latest ``track_fixes`` GPS fixes of its pass)."""
     from meshtwin.workflows import twin_for_sample
 
     seed = ctx.settings.seed
     return twin_for_sample(
-        ctx.ds, row, perception, noise, seed, meshing=meshing, recall_frames=recall_frames
+        ctx.ds,
+        row,
+        perception,
+        noise,
+        seed,
+        meshing=meshing,
+        recall_frames=recall_frames,
+        gps_track_fixes=track_fixes,
     )
 
 
-def _exact_gps_twin(ctx, row: int, perception: str, noise: str, meshing=None, recall_frames=0):
-    """The per-frame twin of one row built from an error-free GPS fix."""
+def _exact_gps_twin(
+    ctx, row: int, perception: str, noise: str, meshing=None, recall_frames=0, track_fixes=1
+):
+    """The per-frame twin of one row built from an error-free GPS fix (no track fit)."""
     from meshtwin.workflows import twin_for_sample
 
     fix = exact_fix_latlon_deg(ctx, row)
@@ -55,7 +67,9 @@ def _exact_gps_twin(ctx, row: int, perception: str, noise: str, meshing=None, re
     )
 
 
-def _site_frame_twin(ctx, row: int, perception: str, noise: str, meshing=None, recall_frames=0):
+def _site_frame_twin(
+    ctx, row: int, perception: str, noise: str, meshing=None, recall_frames=0, track_fixes=1
+):
     """The site twin of the :data:`SITE_TWIN_FRAMES` latest rows before ``row`` (no look-ahead)
     plus the row's own dynamic objects; the per-frame twin when no earlier row exists."""
     from meshtwin.sitetwin.combine import twin_for_sample_with_site
@@ -88,6 +102,7 @@ def mesh_twin_rankings(
     combining: str | None = None,
     ranking: str | None = None,
     recall_frames: int = 0,
+    gps_track_fixes: int = 1,
 ) -> NDArray:
     """Beams of each row's twin ranked by its mesh-mode beam powers (point-mode fallback).
 
@@ -97,20 +112,21 @@ def mesh_twin_rankings(
     the paths add up (default the benchmark's ``mesh_combining``); ``ranking``: one of
     :data:`~meshtwin.benchmark.twins.ALTERNATIVE_RANKINGS` instead of the beam powers' order;
     ``recall_frames``: recall missed static objects from that many earlier rows (per-frame twins
-    only: a site twin fuses its static part from earlier frames anyway)."""
+    only: a site twin fuses its static part from earlier frames anyway); ``gps_track_fixes``:
+    place the UE at a fit through that many latest fixes of its pass (per-frame twins only)."""
     from meshtwin.benchmark.twins import mesh_ranks
 
     l2, l1 = ctx.ds.site.l2, ctx.ds.site.l1
     sim_cfg = ctx.mesh_sim_config(combining)
     if site and exact_gps:
         raise ValueError("mesh_twin_rankings: site and exact_gps do not combine")
-    if site and recall_frames:
-        raise ValueError("mesh_twin_rankings: site and recall_frames do not combine")
+    if site and (recall_frames or gps_track_fixes > 1):
+        raise ValueError("mesh_twin_rankings: site and recall_frames or a GPS track do not combine")
     make = _site_frame_twin if site else _exact_gps_twin if exact_gps else _frame_twin
     flags = {"ue_inside_mesh": 0, "no_paths": 0}
     out = []
     for r in rows:
-        twin = make(ctx, int(r), perception, noise, meshing, recall_frames)
+        twin = make(ctx, int(r), perception, noise, meshing, recall_frames, gps_track_fixes)
         ctx.notes.setdefault(int(r), {})[f"{ctx.current}_ue_seen"] = bool(twin.ue_seen)
         alt = {} if ranking is None else {ranking: None}
         rank = mesh_ranks(twin, l2, l1, sim_cfg, None, flags, alt)[1]

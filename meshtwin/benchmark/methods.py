@@ -15,6 +15,7 @@ Registration order is table order. The built-in methods:
 ``ceiling``                   not a method: the true world's noise-free beam powers
                               (synthetic data), the best possible ranking
 ``gps_los``                   GPS-LoS: pattern value at the UE's GPS azimuth
+``gps_los_track``             GPS-LoS at a constant-velocity fit of the pass's latest fixes
 ``end_to_end``                ResNet-18 + GPS network trained on train + calibration
 ``dt_point``                  the paper's point-reflector twin, Eq. 2
 ``dt_point_adapt``            ... with the linear map M fitted on the calibration set
@@ -22,7 +23,8 @@ Registration order is table order. The built-in methods:
 ``dt_mesh``                   Sionna RT on the mesh twin (its paths' beam powers added
                               incoherently, ``BenchmarkConfig.mesh_combining``); the
                               twin's objects completed from class priors and the UE's car
-                              added (``BenchmarkConfig.mesh_completion``, ``mesh_ue_body``)
+                              added (``BenchmarkConfig.mesh_completion``, ``mesh_ue_body``),
+                              its UE at the GPS track fit (``mesh_gps_track_fixes``)
 ``dt_mesh_frame``             the ablation: the per-frame twin of visible surfaces only
 ``dt_mesh_coherent``          the ablation: ``dt_mesh``'s paths added coherently
 ``dt_mesh_hedged``            ``dt_mesh``'s paths, the top 3 chosen for the expected DBA over
@@ -285,6 +287,17 @@ def _gps_los(ctx: MethodContext, seed: int) -> Prediction:
     from meshtwin.baselines.gps_los import gps_los_ranking
 
     az = ctx.data.ue_azimuths_deg(ctx.data.test_keys)
+    return Prediction(Rankings(gps_los_ranking(az, ctx.data.l2), gps_los_ranking(az, ctx.data.l1)))
+
+
+@register("gps_los_track", label="GPS-LoS-track", trained_on="nothing", stochastic=False)
+def _gps_los_track(ctx: MethodContext, seed: int) -> Prediction:
+    """GPS-LoS at the UE position the mesh twins use: a constant-velocity fit through the
+    latest fixes of the pass (``mesh_gps_track_fixes``), the image not used."""
+    from meshtwin.baselines.gps_los import gps_los_ranking
+
+    keys, fixes = ctx.data.test_keys, ctx.cfg.mesh_gps_track_fixes
+    az = ctx.data.ue_azimuths_deg(keys, fixes)
     return Prediction(Rankings(gps_los_ranking(az, ctx.data.l2), gps_los_ranking(az, ctx.data.l1)))
 
 

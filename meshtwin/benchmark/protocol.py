@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from meshtwin.constants import MEASUREMENT_SUBCARRIERS
+from meshtwin.constants import MEASUREMENT_SUBCARRIERS, UE_TRACK_FIXES
 
 __all__ = [
     "PAPER_NUMBERS",
@@ -126,6 +126,10 @@ class BenchmarkConfig:
         The mesh rows' twins recall the static objects (buildings, poles, trees, signs) their
         frame's perception missed from this many of the latest earlier frames of the dataset
         (:func:`meshtwin.sitetwin.recall.recall_static`; no look-ahead; 0: none).
+    mesh_gps_track_fixes : int
+        The mesh rows' twins place the UE at a constant-velocity fit through this many latest
+        GPS fixes of its pass (:func:`meshtwin.ue_track.track_for_row`; no look-ahead; 1: the
+        sample's own fix, as GPS-LoS and the point twin use it).
     mesh_subcarriers : int
         Frequencies the mesh mode averages its beam powers over, across
         :data:`~meshtwin.constants.MEASUREMENT_BANDWIDTH_HZ` (as the receiver measures them);
@@ -178,6 +182,7 @@ class BenchmarkConfig:
     mesh_ue_body: bool = True
     mesh_ue_from_image: bool = True
     mesh_recall_frames: int = 2
+    mesh_gps_track_fixes: int = UE_TRACK_FIXES
     mesh_subcarriers: int = MEASUREMENT_SUBCARRIERS
     mesh_combining: str = "incoherent"
     material_samples: int = 10
@@ -348,14 +353,17 @@ class BenchmarkData:
         """Measured linear L2 powers (64,) of one sample."""
         return self.dataset(key[0]).powers[key[1]]
 
-    def ue_azimuths_deg(self, keys) -> NDArray:
-        """UE azimuth [deg] in the BS frame from the (last) GPS fix of each sample: (n,)."""
+    def ue_azimuths_deg(self, keys, track_fixes: int = 1) -> NDArray:
+        """UE azimuth [deg] in the BS frame from the (last) GPS fix of each sample, or from a
+        constant-velocity fit through the ``track_fixes`` latest fixes of its pass
+        (:func:`meshtwin.ue_track.track_for_row`): (n,)."""
         from meshtwin.baselines.gps_los import ue_azimuth_deg
+        from meshtwin.ue_track import track_for_row
 
         out = []
         for name, row in keys:
             ds = self.dataset(name)
-            fix = ds.ue_latlon_deg[row].reshape(-1, 2)[-1:]
+            fix = track_for_row(ds, row, track_fixes)[0][None]
             out.append(ue_azimuth_deg(fix, ds.site.bs_latlon_deg, ds.site.bs)[0])
         return np.array(out)
 

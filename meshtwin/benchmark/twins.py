@@ -187,6 +187,8 @@ class TwinTaskSettings:
         Build a second, completed twin for the mesh rows (else the per-frame twin serves both).
     recall_frames : int
         Earlier frames the completed twin recalls missed static objects from (0: none).
+    gps_track_fixes : int
+        GPS fixes of the pass the completed twin fits its UE position through (1: its own).
     use_mesh, frame : bool
         Run the mesh mode; also simulate the per-frame twin in mesh mode (``dt_mesh_frame``).
     sim_cfg : MeshSimConfig or None
@@ -198,6 +200,7 @@ class TwinTaskSettings:
     meshing: object
     completed: bool
     recall_frames: int
+    gps_track_fixes: int
     use_mesh: bool
     frame: bool
     sim_cfg: object
@@ -239,7 +242,11 @@ def twin_task(row: int, ds, settings: TwinTaskSettings) -> TwinTaskResult:
     twin = frame_twin
     if st.completed and st.use_mesh:
         twin = twin_for_sample(
-            *args, meshing=st.meshing, perceived=per, recall_frames=st.recall_frames
+            *args,
+            meshing=st.meshing,
+            perceived=per,
+            recall_frames=st.recall_frames,
+            gps_track_fixes=st.gps_track_fixes,
         )
     tb = time.perf_counter()
     point = simulate_point(frame_twin, st.l2.patterns, st.l1.patterns).profile
@@ -300,6 +307,7 @@ def simulate_twins(
         or meshing.ue_body
         or meshing.ue_from_image
         or cfg.mesh_recall_frames > 0
+        or cfg.mesh_gps_track_fixes > 1
     )
     settings = TwinTaskSettings(
         perception=cfg.perception,
@@ -307,6 +315,7 @@ def simulate_twins(
         meshing=meshing,
         completed=completed,
         recall_frames=int(cfg.mesh_recall_frames),
+        gps_track_fixes=int(cfg.mesh_gps_track_fixes),
         use_mesh=use_mesh,
         frame=frame,
         sim_cfg=mesh_sim_config(cfg) if use_mesh else None,

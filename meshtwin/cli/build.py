@@ -106,6 +106,16 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "agrees (the camera is fixed; only earlier samples are read; default 2, the "
         "benchmark's dt_mesh; 0 turns it off; not with --image or --site-twin)",
     )
+    p.add_argument(
+        "--gps-track",
+        type=int,
+        metavar="N",
+        default=None,
+        help="a dataset sample: place the UE at a straight-line, constant-speed fit through the "
+        "N latest GPS fixes of its pass (seq_index), the sample's own included; a fix errs by "
+        "about a metre, the fit by about half of that (only earlier samples are read; default "
+        "20, the benchmark's dt_mesh; 1 takes the sample's own fix; not with --image)",
+    )
     site_twin = p.add_argument_group("site twin")
     site_twin.add_argument(
         "--site-twin",
@@ -151,6 +161,21 @@ def _recall_frames(args: argparse.Namespace) -> int:
     return BenchmarkConfig(scenarios=()).mesh_recall_frames if n is None else n
 
 
+def _gps_track(args: argparse.Namespace) -> int:
+    """--gps-track checked against the other inputs (default 20 for a dataset sample)."""
+    from meshtwin.benchmark.protocol import BenchmarkConfig
+    from meshtwin.workflows import BuildError
+
+    n = args.gps_track
+    if n is not None and n < 1:
+        raise BuildError(f"--gps-track must be >= 1 (1: the sample's own fix), got {n}")
+    if args.image:
+        if n is not None and n > 1:
+            raise BuildError("--gps-track fits a dataset pass's fixes; --image has one fix")
+        return 1
+    return BenchmarkConfig(scenarios=()).mesh_gps_track_fixes if n is None else n
+
+
 def run(args: argparse.Namespace) -> int:
     """Perceive, build and save the twin; print its summary and the time per stage."""
     import time
@@ -159,9 +184,11 @@ def run(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     recall = _recall_frames(args)
+    track = _gps_track(args)
     check_out(args.out, "build", force=args.force)
     inputs = perceive(
         recall_frames=recall,
+        gps_track_fixes=track,
         dataset=args.dataset,
         index=args.index,
         image=args.image,

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["rows_before"]
+__all__ = ["pass_rows", "rows_before"]
 
 
 def rows_before(
@@ -57,3 +57,50 @@ def rows_before(
     if num_frames is not None:
         order = order[-int(num_frames) :] if latest else order[: int(num_frames)]
     return order
+
+
+def pass_rows(index: NDArray, seq_index: NDArray, row: int, num_rows: int) -> NDArray:
+    """The latest rows of one row's pass up to and including it: the UE's recent GPS track.
+
+    Parameters
+    ----------
+    index : ndarray of int, shape (num_samples,)
+        The dataset's sample indices (``Dataset.index``).
+    seq_index : ndarray of int, shape (num_samples,)
+        Pass of each row (``Dataset.seq_index``; -1: not given, the row stands alone).
+    row : int
+        The row to predict (0-based position into the dataset).
+    num_rows : int
+        At most this many rows (>= 1), the row itself included.
+
+    Returns
+    -------
+    ndarray of int, shape (n,)
+        Rows of the same pass whose sample index is at most the row's, in sample-index order;
+        the row itself is the last.
+
+    Raises
+    ------
+    ValueError
+        ``num_rows`` < 1, or ``row`` outside the dataset.
+
+    Examples
+    --------
+    >>> pass_rows(np.arange(6), np.array([1, 1, 1, 2, 2, 2]), 4, 3).tolist()
+    [3, 4]
+    >>> pass_rows(np.arange(3), np.array([-1, -1, -1]), 2, 3).tolist()
+    [2]
+    """
+    idx = np.asarray(index, dtype=np.int64).reshape(-1)
+    seq = np.asarray(seq_index, dtype=np.int64).reshape(-1)
+    if int(num_rows) < 1:
+        raise ValueError(f"the number of track rows must be >= 1, got {num_rows}")
+    if not 0 <= int(row) < idx.size:
+        raise ValueError(f"row {row} is outside the dataset (0..{idx.size - 1})")
+    row = int(row)
+    if seq[row] < 0:
+        return np.array([row])
+    same = np.nonzero((seq == seq[row]) & (idx <= idx[row]))[0]
+    same = same[np.argsort(idx[same], kind="stable")]
+    same = same[same != row][-(int(num_rows) - 1) :] if num_rows > 1 else same[:0]
+    return np.append(same, row)

@@ -112,20 +112,23 @@ def test_tables_report_and_figures_are_written(tiny_run):
 #: one sample ranked differently; measured at 960x540 the change helps, see the CHANGELOG), and
 #: when buildings and trees were fitted to their grid meshes and thin objects placed by their
 #: nearest points (DT-mesh-hedged and DT-mesh-Adapt: one synth32 sample each), and when the
-#: mesh rows recalled missed static objects from earlier frames (DT-mesh-hedged: one sample).
+#: mesh rows recalled missed static objects from earlier frames (DT-mesh-hedged: one sample), and
+#: when the mesh rows fitted the UE position through the pass's latest GPS fixes (the tiny run's
+#: synth31 fixes err by 0.7 m; DT-mesh 0.779 -> 0.867 overall; GPS-LoS-track is new).
 PINNED = {
     "ceiling": (1.0, 1.0, 1.0, 0.923077),
     "gps_los": (0.691667, 0.613333, 0.661538, 0.923077),
+    "gps_los_track": (0.858333, 0.866667, 0.861538, 0.923077),
     "dt_point": (0.608333, 0.613333, 0.610256, 0.769231),
     "dt_point_adapt": (0.475, 0.633333, 0.535897, 0.846154),
     "dt_point_adapt_beams": (0.6, 0.6, 0.6, 0.692308),
-    "dt_mesh": (0.725, 0.866667, 0.779487, 0.923077),
+    "dt_mesh": (0.866667, 0.866667, 0.866667, 0.923077),
     "dt_mesh_frame": (0.683333, 0.666667, 0.676923, 0.923077),
-    "dt_mesh_coherent": (0.725, 0.866667, 0.779487, 0.923077),
-    "dt_mesh_hedged": (0.708333, 0.813333, 0.748718, 0.923077),
-    "dt_mesh_adapt": (0.741667, 0.933333, 0.815385, 0.846154),
-    "dt_mesh_adapt_beams": (0.741667, 0.92, 0.810256, 0.923077),
-    "dt_mesh_calibrated": (0.725, 0.866667, 0.779487, 0.923077),
+    "dt_mesh_coherent": (0.866667, 0.866667, 0.866667, 0.923077),
+    "dt_mesh_hedged": (0.866667, 0.813333, 0.846154, 0.923077),
+    "dt_mesh_adapt": (0.858333, 0.933333, 0.887179, 0.846154),
+    "dt_mesh_adapt_beams": (0.866667, 0.92, 0.887179, 0.846154),
+    "dt_mesh_calibrated": (0.866667, 0.866667, 0.866667, 0.923077),
 }
 
 
@@ -144,7 +147,7 @@ def test_a_tiny_fixed_run_gives_the_pinned_values(tiny_run):
         for m in PINNED
         if not np.allclose(got[m], PINNED[m], rtol=0, atol=1e-3)
     }
-    assert not wrong, wrong
+    assert not wrong, repr(wrong)
     # the end-to-end network trains on synth32's 11 train samples and synth31's 6 calibration
     # samples (synth32's 6 are among its train samples; before: counted twice, 23 in all)
     assert [line for line in lines if "end_to_end: seed 0: trained on 17 samples" in line]

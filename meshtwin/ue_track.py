@@ -1,0 +1,197 @@
+"""The UE's position from its recent GPS fixes: a constant-velocity fit over its pass.
+
+A consumer GPS fix errs by about a metre per axis, independently from fix to fix, while a car
+crossing the camera's view drives nearly straight at nearly constant speed for the second or two
+of a pass. A least-squares straight line through the latest fixes of the pass, evaluated at the
+newest fix's time, is then a better position than the newest fix alone: with n fixes evenly
+spaced the estimate's variance per axis is sigma^2 (4n - 2) / (n (n + 1)) (about 4 sigma^2 / n)
+instead of sigma^2. The fitted velocity gives the UE's direction of motion, trusted only when its
+angular uncertainty is small (a short, noisy track points anywhere).
+
+Only fixes up to the predicted sample are used (no look-ahead). Units: ENU metres, seconds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from meshtwin.constants import UE_HEADING_MAX_SIGMA_DEG, UE_TRACK_MIN_FIXES
+
+__all__ = ["TrackFit", "fit_track", "time_stamp_s", "track_for_row", "track_times"]
+
+#: DeepSense's ``time_stamp`` column: ``HH:MM:SS-microseconds`` (also ``HH:MM:SS.fraction``).
+_STAMP_RE = re.compile(r"^\s*(\d{1,2})[:\-](\d{2})[:\-](\d{2})(?:[.\-](\d{1,6}))?\s*$")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrackFit:
+    """A constant-velocity fit of a UE's GPS fixes.
+
+    Attributes
+    ----------
+    position_m : ndarray, shape (2,)
+        East, north at the newest fix's time [m] (the newest fix itself with fewer than
+        :data:`~meshtwin.constants.UE_TRACK_MIN_FIXES` fixes).
+    velocity : ndarray, shape (2,), or None
+        Fitted velocity, ENU per unit of the times given [m / s for seconds]; None with fewer
+        than :data:`~meshtwin.constants.UE_TRACK_MIN_FIXES` fixes.
+    heading_sigma_deg : float
+        One-sigma uncertainty of the velocity's direction [deg] for the given fix error
+        (infinite without a velocity).
+    num_fixes : int
+        Fixes the fit used.
+    """
+
+    position_m: NDArray
+    velocity: NDArray | None
+    heading_sigma_deg: float
+    num_fixes: int
+
+    @property
+    def heading_known(self) -> bool:
+        """Whether the direction of motion is certain enough to orient the UE's car
+        (:data:`~meshtwin.constants.UE_HEADING_MAX_SIGMA_DEG`)."""
+        return self.heading_sigma_deg <= UE_HEADING_MAX_SIGMA_DEG
+
+
+def fit_track(fixes_m: ArrayLike, times: ArrayLike, sigma_m: float) -> TrackFit:
+    """Least-squares straight line at constant speed through a UE's fixes, at the newest time.
+
+    Parameters
+    ----------
+    fixes_m : array_like, shape (n, 2) or (n, 3)
+        GPS fixes, ENU [m] (only east and north are fitted), oldest first.
+    times : array_like, shape (n,)
+        Their times, strictly increasing, in any unit (seconds, or sample numbers).
+    sigma_m : float
+        Standard deviation of a fix's error per horizontal axis [m] (> 0), for the heading's
+        uncertainty.
+
+    Returns
+    -------
+    TrackFit
+
+    Raises
+    ------
+    ValueError
+        Mismatched or empty inputs, times not strictly increasing, or non-finite values.
+
+    Examples
+    --------
+    Fixes on an exact straight line at 10 m/s give the newest position back:
+
+    >>> t = np.arange(5) * 0.1
+    >>> fit = fit_track(np.c_[10.0 * t, np.full(5, 8.0)], t, 1.0)
+    >>> fit.position_m.round(6).tolist(), fit.velocity.round(6).tolist()
+    ([4.0, 8.0], [10.0, 0.0])
+    """
+    xy = np.asarray(fixes_m, dtype=np.float64)
+    t = np.asarray(times, dtype=np.float64).reshape(-1)
+    if xy.ndim != 2 or xy.shape[1] not in (2, 3) or xy.shape[0] == 0:
+        raise ValueError(f"fit_track: fixes must have shape (n >= 1, 2 or 3), got {xy.shape}")
+    if t.shape[0] != xy.shape[0]:
+        raise ValueError(f"fit_track: {xy.shape[0]} fixes but {t.shape[0]} times")
+    if not (np.all(np.isfinite(xy)) and np.all(np.isfinite(t))):
+        raise ValueError("fit_track: fixes and times must be finite")
+    if np.any(np.diff(t) <= 0):
+        raise ValueError("fit_track: times must be strictly increasing (oldest fix first)")
+    if not sigma_m > 0:
+        raise ValueError(f"fit_track: sigma_m must be > 0, got {sigma_m}")
+    xy = xy[:, :2]
+    n = xy.shape[0]
+    if n < UE_TRACK_MIN_FIXES:
+        return TrackFit(xy[-1].copy(), None, float("inf"), n)
+    dt = t - t[-1]  # the intercept is the position at the newest time
+    design = np.stack([np.ones(n), dt], axis=1)
+    coef, *_ = np.linalg.lstsq(design, xy, rcond=None)
+    position, velocity = coef[0], coef[1]
+    speed = float(np.linalg.norm(velocity))
+    slope_sigma = sigma_m / np.sqrt(np.sum((dt - dt.mean()) ** 2))
+    heading = float(np.degrees(slope_sigma / speed)) if speed > 0 else float("inf")
+    return TrackFit(position, velocity, heading, n)
+
+
+def time_stamp_s(stamp: str) -> float | None:
+    """Seconds of the day of a DeepSense ``time_stamp`` (``HH:MM:SS-microseconds``); None when
+    it does not parse.
+
+    >>> time_stamp_s("12:01:30-100000"), time_stamp_s("n/a")
+    (43290.1, None)
+    """
+    m = _STAMP_RE.match(stamp or "")
+    if m is None:
+        return None
+    h, mi, s = (int(g) for g in m.groups()[:3])
+    frac = m.group(4) or "0"
+    return h * 3600.0 + mi * 60.0 + s + int(frac) / 10.0 ** len(frac)
+
+
+def track_times(stamps: list[str], sample_index: ArrayLike) -> tuple[NDArray, str]:
+    """Times of a pass's fixes: their time stamps [s] when all parse and strictly increase,
+    else their sample indices (DeepSense records a pass at a fixed rate).
+
+    Returns (times (n,), ``"time_stamp"`` or ``"sample_index"``).
+    """
+    parsed = [time_stamp_s(s) for s in stamps]
+    if parsed and all(p is not None for p in parsed):
+        t = np.asarray(parsed, dtype=np.float64)
+        if np.all(np.diff(t) > 0):
+            return t, "time_stamp"
+    return np.asarray(sample_index, dtype=np.float64).reshape(-1), "sample_index"
+
+
+def track_for_row(ds, row: int, num_fixes: int) -> tuple[NDArray, NDArray, dict]:
+    """The UE's fitted GPS position for one dataset row from the latest fixes of its pass.
+
+    Parameters
+    ----------
+    ds : meshtwin.data.Dataset
+        With its site (BS position, ``ue_gps_sigma_m``).
+    row : int
+        Row of ``ds`` (0-based).
+    num_fixes : int
+        At most this many fixes (>= 1): the row's own newest fix and those of the latest earlier
+        rows of its pass (:func:`meshtwin.sitetwin.rows.pass_rows`; never a later row). 1: the
+        row's own fixes unchanged.
+
+    Returns
+    -------
+    fix_latlon_deg : ndarray, shape (2,)
+        The UE position to build the twin at (latitude, longitude) [deg].
+    track_latlon_deg : ndarray, shape (k, 2)
+        Oldest first, for the UE's direction of motion: the fitted line's ends when its heading
+        is known (:attr:`TrackFit.heading_known`), else the position alone (k = 1); the row's
+        own fixes when ``num_fixes`` is 1.
+    info : dict
+        ``fixes`` (used), ``times`` (``"time_stamp"`` or ``"sample_index"``), ``shift_m`` (from
+        the newest fix to the fitted position) and ``heading_known``.
+    """
+    from meshtwin.gps import enu_to_latlon, latlon_to_enu
+    from meshtwin.sitetwin.rows import pass_rows
+
+    own = np.asarray(ds.ue_latlon_deg[row], dtype=np.float64).reshape(-1, 2)
+    if int(num_fixes) == 1:
+        return own[-1], own, {"fixes": 1, "times": None, "shift_m": 0.0, "heading_known": None}
+    rows = pass_rows(ds.index, ds.seq_index, row, num_fixes)
+    site = ds.site
+    ref = site.bs_latlon_deg
+    newest = np.stack([np.asarray(ds.ue_latlon_deg[r]).reshape(-1, 2)[-1] for r in rows])
+    xy = latlon_to_enu(newest[:, 0], newest[:, 1], *ref)[:, :2]
+    times, kind = track_times([ds.time_stamp[r] for r in rows], ds.index[rows])
+    fit = fit_track(xy, times, site.ue_gps_sigma_m)
+    ends = [fit.position_m]
+    if fit.heading_known:
+        ends = [fit.position_m + fit.velocity * (times[0] - times[-1]), fit.position_m]
+    lat, lon, _ = enu_to_latlon(np.stack(ends), *ref)
+    track = np.stack([lat, lon], axis=1)
+    info = {
+        "fixes": fit.num_fixes,
+        "times": kind,
+        "shift_m": float(np.linalg.norm(fit.position_m - xy[-1])),
+        "heading_known": bool(fit.heading_known),
+    }
+    return track[-1], track, info
