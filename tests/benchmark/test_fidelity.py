@@ -70,9 +70,10 @@ def test_the_json_has_the_documented_shape(ladder, capsys):
     expected += ["oracle+amodal", "oracle+amodal+ue_body", "oracle+site+amodal+ue_body"]
     expected += ["oracle+ue_image", "oracle+amodal+ue_body+ue_image"]
     expected += ["oracle+site+amodal+ue_body+ue_image", "noisy_mild", "noisy_mild+all+no_recall"]
-    expected += ["noisy_mild+all"]
+    expected += ["noisy_mild+all+no_track", "noisy_mild+all"]
     expected += ["noisy_mild+site+all", "noisy_mild+all+coherent", "noisy_mild+all+hedged"]
-    expected += ["noisy_mild+all+exact_gps", "gps_los", "gps_los_exact", "noisy_mild+all+los_only"]
+    expected += ["noisy_mild+all+exact_gps", "gps_los", "gps_los_track", "gps_los_exact"]
+    expected += ["noisy_mild+all+los_only"]
     assert names == expected
     keys = {"name", "n", "dba", "top1", "p50_top1_db", "p95_top1_db", "dba_by_condition"}
     for r in record["rows"]:

@@ -23,6 +23,10 @@ def test_build_a_sample(tiny_dataset, tmp_path, capsys):
     # missed static objects recalled from the 2 latest earlier samples (the oracle misses none)
     assert d["info"]["source"]["recall"] == {"frames": 2, "recalled": []}
     assert "recall" in text
+    # the UE at a fit through the pass's fixes up to this sample (index 2: the first two rows)
+    track = d["info"]["source"]["gps_track"]
+    assert track["fixes"] == 2 and track["times"] == "time_stamp"
+    assert track["shift_m"] == 0.0  # two fixes are too few for a fit: the sample's own fix
     for f in ("twin.glb", "points.npz", "sionna/scene.xml", "meshes/ground.ply"):
         assert (out / f).is_file()
 
@@ -35,6 +39,7 @@ def test_build_a_sample(tiny_dataset, tmp_path, capsys):
         (["--perception", "noisy", "--noise", "extreme", "--index", "1"], "extreme"),
         (["--index", "1", "--recall-frames", "-1"], "--recall-frames must be >= 0"),
         (["--index", "1", "--recall-frames", "2", "--site-twin", "s"], "a site twin's static"),
+        (["--index", "1", "--gps-track", "0"], "--gps-track must be >= 1"),
     ],
 )
 def test_bad_dataset_arguments(tiny_dataset, tmp_path, capsys, argv, message):
@@ -56,6 +61,7 @@ def test_bad_photo_arguments(tiny_dataset, tmp_path, capsys):
         (["--image", str(wrong), "--site", site], "--ue-gps"),
         ([*photo, "--perception", "oracle"], "needs the ground-truth sidecars"),
         ([*photo, "--recall-frames", "2"], "--image has none to recall from"),
+        ([*photo, "--gps-track", "5"], "--image has one fix"),
     ]
     for argv, message in cases:
         assert main(["build", *argv, "--out", str(tmp_path / "o")]) == 2, argv
