@@ -183,15 +183,14 @@ def track_for_row(ds, row: int, num_fixes: int) -> tuple[NDArray, NDArray, dict]
     xy = latlon_to_enu(newest[:, 0], newest[:, 1], *ref)[:, :2]
     times, kind = track_times([ds.time_stamp[r] for r in rows], ds.index[rows])
     fit = fit_track(xy, times, site.ue_gps_sigma_m)
+    info = {"fixes": fit.num_fixes, "times": kind, "shift_m": 0.0, "heading_known": False}
+    if fit.velocity is None:  # too few fixes to fit: the row's own fix, exactly
+        return newest[-1], newest[-1:], info
     ends = [fit.position_m]
     if fit.heading_known:
         ends = [fit.position_m + fit.velocity * (times[0] - times[-1]), fit.position_m]
     lat, lon, _ = enu_to_latlon(np.stack(ends), *ref)
     track = np.stack([lat, lon], axis=1)
-    info = {
-        "fixes": fit.num_fixes,
-        "times": kind,
-        "shift_m": float(np.linalg.norm(fit.position_m - xy[-1])),
-        "heading_known": bool(fit.heading_known),
-    }
+    info["shift_m"] = float(np.linalg.norm(fit.position_m - xy[-1]))
+    info["heading_known"] = bool(fit.heading_known)
     return track[-1], track, info

@@ -31,6 +31,7 @@ dataset's measured (noisy) powers. The built-in rows, top (best information) to 
                 ``noisy_mild+all+no_recall`` the same without the recall,
                 ``noisy_mild+all+no_track`` without the track fit (the sample's own fix);
                 ``noisy_mild+site+all`` every step on a site twin of the latest earlier frames
+                (the UE at its own fix: neither the recall nor the track fit)
 ``noisy_mild+all+coherent``  every completion step, the paths added coherently
 ``noisy_mild+all+hedged``  every completion step, the top 3 chosen for the expected DBA over
                 random path phases (:mod:`meshtwin.beams.decision`)
