@@ -138,9 +138,9 @@ UE_GPS_SIGMA_M: float = 0.5
 
 #: The UE's position is fitted (constant velocity, :mod:`meshtwin.ue_track`) through at most
 #: this many latest GPS fixes of its pass (the benchmark's ``dt_mesh``): at 10 fixes per second
-#: two seconds of straight driving. Measured on the benchmark's 950 test samples (i.i.d. fix
-#: errors): the position's RMS error falls to 0.69 / 0.62 / 0.60 of the raw fix's at 10 / 20 / 40
-#: fixes, so more buy little while the straight-line assumption weakens.
+#: two seconds of straight driving. Measured on the benchmark's test samples (i.i.d. fix errors),
+#: per scenario: the RMS distance to the true UE falls to 0.63-0.69 / 0.59-0.62 / 0.59-0.60 of the
+#: raw fix's at 10 / 20 / 40 fixes, so more buy little while the straight-line assumption weakens.
 UE_TRACK_FIXES: int = 20
 
 #: A track fit needs this many fixes (with fewer the newest fix is used as it is).

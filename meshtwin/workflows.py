@@ -85,7 +85,8 @@ class BuildInputs:
     timings_s : dict
         Seconds spent loading and in perception.
     ue_track_latlon_deg : ndarray, shape (k, 2), or None
-        A dataset sample's fixes, oldest first (the last is ``ue_latlon_deg``): the UE's
+        A dataset sample's fixes, oldest first (the last is ``ue_latlon_deg``), or with a GPS
+        track fit the fitted line's ends (:func:`meshtwin.ue_track.track_for_row`): the UE's
         direction of motion for the twin builder; None for a single photo.
     """
 
