@@ -439,11 +439,10 @@ def _twin_los_only(ctx: FidelityContext, rows: NDArray) -> NDArray:
     from meshtwin.baselines.gps_los import gps_los_ranking
     from meshtwin.workflows import twin_for_sample
 
-    meshing, seed = _meshing(**_ALL), ctx.settings.seed
+    meshing, seed, noise = _meshing(**_ALL), ctx.settings.seed, ctx.settings.noise
     fixes = _track_fixes()
     azimuth = []
     for r in rows:
-        noise = ctx.settings.noise
         twin = twin_for_sample(ctx.ds, int(r), "noisy", noise, seed, meshing, gps_track_fixes=fixes)
         azimuth.append(float(twin.bs.azimuth_deg(np.asarray(twin.ue_position_m)[None])[0]))
     return gps_los_ranking(np.array(azimuth), ctx.ds.site.l2)

@@ -28,20 +28,28 @@ def exact_fix_latlon_deg(ctx, row: int) -> NDArray:
 
 
 def _frame_twin(
-    ctx, row: int, perception: str, noise: str, meshing=None, recall_frames=0, track_fixes=1
+    ctx,
+    row: int,
+    perception: str,
+    noise: str,
+    meshing=None,
+    recall_frames=0,
+    track_fixes=1,
+    ue_fix_latlon_deg=None,
 ):
     """The per-frame twin of one row (recalling missed static objects from earlier rows, its UE
-    fitted through the latest ``track_fixes`` GPS fixes of its pass)."""
+    fitted through the latest ``track_fixes`` GPS fixes of its pass, or at ``ue_fix_latlon_deg``
+    when given)."""
     from meshtwin.workflows import twin_for_sample
 
-    seed = ctx.settings.seed
     return twin_for_sample(
         ctx.ds,
         row,
         perception,
         noise,
-        seed,
+        ctx.settings.seed,
         meshing=meshing,
+        ue_fix_latlon_deg=ue_fix_latlon_deg,
         recall_frames=recall_frames,
         gps_track_fixes=track_fixes,
     )
@@ -51,20 +59,8 @@ def _exact_gps_twin(
     ctx, row: int, perception: str, noise: str, meshing=None, recall_frames=0, track_fixes=1
 ):
     """The per-frame twin of one row built from an error-free GPS fix (no track fit)."""
-    from meshtwin.workflows import twin_for_sample
-
     fix = exact_fix_latlon_deg(ctx, row)
-    seed = ctx.settings.seed
-    return twin_for_sample(
-        ctx.ds,
-        row,
-        perception,
-        noise,
-        seed,
-        meshing=meshing,
-        ue_fix_latlon_deg=fix,
-        recall_frames=recall_frames,
-    )
+    return _frame_twin(ctx, row, perception, noise, meshing, recall_frames, ue_fix_latlon_deg=fix)
 
 
 def _site_frame_twin(
