@@ -23,6 +23,7 @@ have a higher noise floor, as an amplified analogue beam would.
 from __future__ import annotations
 
 import functools
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -42,6 +43,7 @@ from meshtwin.constants import (
 )
 
 __all__ = [
+    "DEFAULT_WEIGHTS_FILE",
     "beam_widths_deg",
     "codebook_properties",
     "deepsense_l2_codebook",
@@ -60,17 +62,16 @@ def _fine_patterns(weights: NDArray, spacing: float, element_pattern: str) -> ND
     return np.abs(np.atleast_2d(weights).conj() @ a.T) ** 2 * gain[None, :]
 
 
-def _half_power_width(pattern: NDArray) -> float:
-    """Width [deg] of the contiguous region around the peak at or above half the peak power."""
-    k = int(np.argmax(pattern))
-    above = pattern >= 0.5 * pattern[k]
-    lo = k
-    while lo > 0 and above[lo - 1]:
-        lo -= 1
-    hi = k
-    while hi < pattern.size - 1 and above[hi + 1]:
-        hi += 1
-    return float(_FINE_GRID_DEG[hi] - _FINE_GRID_DEG[lo])
+def _half_power_widths(patterns: NDArray) -> NDArray:
+    """Width [deg] of the contiguous region around each row's peak at or above half its peak
+    power: (num_beams, 3601) -> (num_beams,)."""
+    p = np.atleast_2d(patterns)
+    k = np.argmax(p, axis=1)[:, None]
+    below = p < 0.5 * np.take_along_axis(p, k, axis=1)
+    idx = np.arange(p.shape[1])[None, :]
+    lo = np.where(below & (idx < k), idx + 1, 0).max(axis=1)
+    hi = np.where(below & (idx > k), idx - 1, p.shape[1] - 1).min(axis=1)
+    return _FINE_GRID_DEG[hi] - _FINE_GRID_DEG[lo]
 
 
 def beam_widths_deg(
@@ -86,7 +87,7 @@ def beam_widths_deg(
         fine = np.stack([np.interp(_FINE_GRID_DEG, angle_grid_deg(), p) for p in codebook.patterns])
     else:
         fine = _fine_patterns(codebook.weights, spacing_wavelengths, element_pattern)
-    return np.array([_half_power_width(p) for p in fine])
+    return _half_power_widths(fine)
 
 
 def peak_azimuths_deg(
@@ -101,40 +102,71 @@ def peak_azimuths_deg(
     return _FINE_GRID_DEG[np.argmax(fine, axis=1)]
 
 
-def _taper(sigma: float, n: int) -> NDArray:
-    """Unit-norm Gaussian amplitude taper of ``sigma`` elements over ``n`` elements."""
+def _tapers(sigma: NDArray, n: int) -> NDArray:
+    """Unit-norm Gaussian amplitude tapers of ``sigma`` elements over ``n`` elements:
+    (num_beams,) -> (num_beams, n)."""
     x = np.arange(n) - (n - 1) / 2.0
-    t = np.exp(-0.5 * (x / sigma) ** 2)
-    return t / np.linalg.norm(t)
+    t = np.exp(-0.5 * (x[None, :] / np.asarray(sigma, dtype=np.float64)[:, None]) ** 2)
+    return t / np.sqrt(np.sum(t * t, axis=1, keepdims=True))
 
 
-def _beam_for_width(
-    target_deg: float, width_deg: float, n: int, spacing: float, element_pattern: str
+#: Taper sigma bracket [elements] of the beam-width search: small = wide beam, large = uniform.
+_SIGMA_BRACKET = (0.3, 1e3)
+#: Bisection stops when the bracket's ratio falls below this (0.2 % in sigma), or after
+#: ``_MAX_BISECTIONS`` halvings.
+_SIGMA_RATIO_TOL = 1.002
+_MAX_BISECTIONS = 60
+#: Phase steps stop when the peak lies within this of the target [deg] (the fine grid's step),
+#: or after ``_MAX_PHASE_STEPS`` steps.
+_PEAK_TOL_DEG = 0.05
+_MAX_PHASE_STEPS = 10
+
+
+def _beams_for_widths(
+    target_deg: NDArray, width_deg: NDArray, n: int, spacing: float, element_pattern: str
 ) -> NDArray:
-    """Unit-norm weights peaking at ``target_deg`` (element pattern included) whose half-power
-    width is ``width_deg``: bisection on a Gaussian taper (the uniform array when even it is
-    wider than asked), then fixed-point steps on the linear phase that move the peak onto the
-    target."""
+    """Weights (num_beams, n) peaking at ``target_deg`` (num_beams,) [deg] (element pattern
+    included) whose half-power widths are ``width_deg`` (num_beams,) [deg].
 
-    def width(sigma: float) -> float:
-        w = _taper(sigma, n) * steering_vector(target_deg, n, spacing)
-        return _half_power_width(_fine_patterns(w[None], spacing, element_pattern)[0])
+    For all beams at once: bisection on a Gaussian taper's sigma (the uniform array when even it
+    is wider than asked), then fixed-point steps on the linear phase that move each peak onto
+    its target. Each beam stops on its own criterion, as a beam-by-beam search would.
+    """
+    target = np.asarray(target_deg, dtype=np.float64)
+    want = np.asarray(width_deg, dtype=np.float64)
+    a_fine = steering_vector(_FINE_GRID_DEG, n, spacing)  # (3601, n)
+    gain = element_gain(_FINE_GRID_DEG, element_pattern)
 
-    lo, hi = 0.3, 1e3  # taper sigma [elements]: small = wide beam, large = uniform
-    if width(hi) < width_deg:
-        for _ in range(60):
-            mid = np.sqrt(lo * hi)
-            lo, hi = (mid, hi) if width(mid) > width_deg else (lo, mid)
-            if hi / lo < 1.002:
-                break
-    taper = _taper(hi, n)
-    steer = float(target_deg)
-    for _ in range(10):
-        w = taper * steering_vector(steer, n, spacing)
-        peak = _FINE_GRID_DEG[np.argmax(_fine_patterns(w[None], spacing, element_pattern)[0])]
-        if abs(peak - target_deg) < 0.05:
+    def fine(w: NDArray) -> NDArray:
+        return np.abs(w.conj() @ a_fine.T) ** 2 * gain[None, :]
+
+    steer0 = steering_vector(target, n, spacing)  # (B, n)
+    lo = np.full(target.shape, _SIGMA_BRACKET[0])
+    hi = np.full(target.shape, _SIGMA_BRACKET[1])
+    active = _half_power_widths(fine(_tapers(hi, n) * steer0)) < want
+    for _ in range(_MAX_BISECTIONS):
+        if not active.any():
             break
-        steer = float(np.clip(steer + (target_deg - peak), -89.0, 89.0))
+        mid = np.sqrt(lo[active] * hi[active])
+        wider = _half_power_widths(fine(_tapers(mid, n) * steer0[active])) > want[active]
+        lo[active] = np.where(wider, mid, lo[active])
+        hi[active] = np.where(wider, hi[active], mid)
+        active &= ~(hi / lo < _SIGMA_RATIO_TOL)
+    taper = _tapers(hi, n)
+    steer = target.copy()
+    w = np.empty((target.size, n), dtype=np.complex128)
+    active = np.ones(target.shape, dtype=bool)
+    for _ in range(_MAX_PHASE_STEPS):
+        w[active] = taper[active] * steering_vector(steer[active], n, spacing)
+        peak = _FINE_GRID_DEG[np.argmax(fine(w[active]), axis=1)]
+        done = np.abs(peak - target[active]) < _PEAK_TOL_DEG
+        idx = np.flatnonzero(active)
+        steer[idx[~done]] = np.clip(
+            steer[idx[~done]] + (target[idx[~done]] - peak[~done]), -89.0, 89.0
+        )
+        active[idx[done]] = False
+        if not active.any():
+            break
     return w
 
 
@@ -197,6 +229,55 @@ def deepsense_l2_codebook(
     )
 
 
+#: The weights that the search gives for the default arguments (shipped, since the search takes
+#: about 0.1 s of CPU in every process): a ``.npz`` with ``weights`` (64, 16) complex128 and
+#: ``arguments``, the repr of the argument tuple they belong to. Rebuilt by
+#: :func:`write_default_weights`; ``tests/beams/test_hardware.py`` checks that the search
+#: reproduces them.
+DEFAULT_WEIGHTS_FILE = Path(__file__).with_name("deepsense_l2_default.npz")
+
+
+def _default_arguments() -> tuple:
+    return (
+        NUM_L2_BEAMS,
+        tuple(float(v) for v in DEEPSENSE_STEERING_SPAN_DEG),
+        float(DEEPSENSE_CENTRE_HPBW_DEG),
+        float(DEEPSENSE_EDGE_HPBW_DEG),
+        float(DEEPSENSE_PEAK_ROLLOFF_DB),
+        tuple(float(v) for v in DEEPSENSE_EDGE_BEAM_PEAKS_DB),
+        NUM_ANTENNAS,
+        float(ELEMENT_SPACING_WAVELENGTHS),
+        "tr38901",
+        DEEPSENSE_EDGE_BEAM_SEED,
+    )
+
+
+def _shipped_weights(arguments: tuple) -> NDArray | None:
+    """The shipped weights when ``arguments`` are the defaults they were searched for."""
+    if arguments != _default_arguments() or not DEFAULT_WEIGHTS_FILE.is_file():
+        return None
+    with np.load(DEFAULT_WEIGHTS_FILE) as data:
+        if str(data["arguments"]) != repr(arguments):
+            return None
+        return np.array(data["weights"], dtype=np.complex128)
+
+
+def write_default_weights(path: str | Path = DEFAULT_WEIGHTS_FILE) -> Path:
+    """Run the search for the default arguments and write its weights to ``path`` (``.npz``).
+
+    Run it after changing a ``DEEPSENSE_*`` constant: ``python -c "from meshtwin.beams.hardware
+    import write_default_weights; write_default_weights()"``.
+    """
+    from meshtwin._io import atomic_write
+
+    arguments = _default_arguments()
+    weights = _search(*arguments[:-1])
+    path = Path(path)
+    with atomic_write(path, "wb") as fh:
+        np.savez(fh, weights=weights, arguments=np.array(repr(arguments)))
+    return path
+
+
 @functools.lru_cache(maxsize=8)
 def _build(
     nb,
@@ -223,13 +304,44 @@ def _build(
             f"{peak_rolloff_db}, {edge_beam_peaks_db}"
         )
     n, d = int(num_antennas), float(spacing_wavelengths)
+    arguments = (
+        nb,
+        span_deg,
+        centre_hpbw_deg,
+        edge_hpbw_deg,
+        peak_rolloff_db,
+        edge_beam_peaks_db,
+        n,
+        d,
+        element_pattern,
+        DEEPSENSE_EDGE_BEAM_SEED,
+    )
+    w = _shipped_weights(arguments)
+    if w is None:
+        w = _search(*arguments[:-1])
+    step = (hi - lo) / max(nb - 3, 1)
+    steering = np.concatenate([[lo - step], np.linspace(lo, hi, nb - 2), [hi + step]])
+    return Codebook("L2", steering, array_patterns(w, d, element_pattern), w)
+
+
+def _search(
+    nb: int,
+    span_deg: tuple[float, float],
+    centre_hpbw_deg: float,
+    edge_hpbw_deg: float,
+    peak_rolloff_db: float,
+    edge_beam_peaks_db: tuple[float, float],
+    n: int,
+    d: float,
+    element_pattern: str,
+) -> NDArray:
+    """The beam-width search of the module docstring: weights (nb, n) complex."""
+    lo, hi = span_deg
     steer = np.linspace(lo, hi, nb - 2)
     centre, half = (lo + hi) / 2.0, (hi - lo) / 2.0
     u = np.abs(steer - centre) / half
     widths = centre_hpbw_deg + (edge_hpbw_deg - centre_hpbw_deg) * u**2
-    regular = np.stack(
-        [_beam_for_width(t, wd, n, d, element_pattern) for t, wd in zip(steer, widths, strict=True)]
-    )
+    regular = _beams_for_widths(steer, widths, n, d, element_pattern)
     peaks = _fine_patterns(regular, d, element_pattern).max(axis=1)
     k_centre = int(np.argmin(u))
     best = peaks[k_centre]
@@ -240,10 +352,7 @@ def _build(
     edge_peaks = _fine_patterns(edges, d, element_pattern).max(axis=1)
     target = best * 10.0 ** (np.asarray(edge_beam_peaks_db, dtype=float) / 10.0)
     edges = edges * np.sqrt(target / edge_peaks)[:, None]
-    w = np.concatenate([edges[:1], regular, edges[1:]])
-    step = (hi - lo) / max(nb - 3, 1)
-    steering = np.concatenate([[lo - step], steer, [hi + step]])
-    return Codebook("L2", steering, array_patterns(w, d, element_pattern), w)
+    return np.concatenate([edges[:1], regular, edges[1:]])
 
 
 def codebook_properties(

@@ -74,3 +74,92 @@ def test_the_3gpp_codebook_rolls_off_where_the_hardware_does_not():
 def test_bad_parameters_are_named(kw, match):
     with pytest.raises(ValueError, match=match):
         deepsense_l2_codebook(**kw)
+
+
+def test_the_shipped_default_weights_are_what_the_search_gives():
+    from meshtwin.beams.hardware import DEFAULT_WEIGHTS_FILE, _default_arguments, _search
+
+    args = _default_arguments()
+    with np.load(DEFAULT_WEIGHTS_FILE) as data:
+        shipped = data["weights"]
+        assert str(data["arguments"]) == repr(args)
+    np.testing.assert_allclose(_search(*args[:-1]), shipped, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(deepsense_l2_codebook().weights, shipped)
+
+
+def test_write_default_weights_round_trips(tmp_path):
+    from meshtwin.beams.hardware import write_default_weights
+
+    path = write_default_weights(tmp_path / "w.npz")
+    with np.load(path) as data:
+        np.testing.assert_allclose(data["weights"], deepsense_l2_codebook().weights, atol=1e-12)
+
+
+def _scalar_beam_for_width(target, width, n, spacing, element):
+    """The search one beam at a time, as first written (the reference for the batched one)."""
+    from meshtwin.beams.array import steering_vector
+    from meshtwin.beams.hardware import _FINE_GRID_DEG, _fine_patterns, _half_power_widths
+
+    def taper(sigma):
+        x = np.arange(n) - (n - 1) / 2.0
+        t = np.exp(-0.5 * (x / sigma) ** 2)
+        return t / np.linalg.norm(t)
+
+    def hpbw(sigma):
+        w = taper(sigma) * steering_vector(target, n, spacing)
+        return _half_power_widths(_fine_patterns(w[None], spacing, element))[0]
+
+    lo, hi = 0.3, 1e3
+    if hpbw(hi) < width:
+        for _ in range(60):
+            mid = np.sqrt(lo * hi)
+            lo, hi = (mid, hi) if hpbw(mid) > width else (lo, mid)
+            if hi / lo < 1.002:
+                break
+    steer = float(target)
+    for _ in range(10):
+        w = taper(hi) * steering_vector(steer, n, spacing)
+        peak = _FINE_GRID_DEG[np.argmax(_fine_patterns(w[None], spacing, element)[0])]
+        if abs(peak - target) < 0.05:
+            break
+        steer = float(np.clip(steer + (target - peak), -89.0, 89.0))
+    return w
+
+
+def test_other_arguments_run_the_batched_search_which_matches_the_scalar_one():
+    from meshtwin.beams.hardware import _beams_for_widths
+
+    targets = np.linspace(-49.0, 35.0, 14)
+    u = np.abs(targets - targets.mean()) / (np.ptp(targets) / 2)
+    widths = 12.0 + 12.0 * u**2
+    batched = _beams_for_widths(targets, widths, 16, 0.5, "tr38901")
+    scalar = [
+        _scalar_beam_for_width(t, w, 16, 0.5, "tr38901")
+        for t, w in zip(targets, widths, strict=True)
+    ]
+    np.testing.assert_allclose(batched, scalar, rtol=0, atol=1e-12)
+    cb = deepsense_l2_codebook(num_beams=16, centre_hpbw_deg=12.0, edge_hpbw_deg=24.0)
+    got = beam_widths_deg(cb)[1:-1]
+    # narrow at the centre, wide at the ends (the phase steps widen the ends by up to 2 deg)
+    assert got.min() == pytest.approx(12.0, abs=0.5)
+    assert 23.0 <= got[0] <= 27.0 and 23.0 <= got[-1] <= 27.0
+
+
+def test_vectorised_half_power_widths_match_a_scalar_walk():
+    from meshtwin.beams.hardware import _FINE_GRID_DEG, _half_power_widths
+
+    rng = np.random.default_rng(3)
+    patterns = rng.random((20, _FINE_GRID_DEG.size)) ** 8  # many separate lobes
+
+    def walk(p):
+        k = int(np.argmax(p))
+        lo = hi = k
+        while lo > 0 and p[lo - 1] >= 0.5 * p[k]:
+            lo -= 1
+        while hi < p.size - 1 and p[hi + 1] >= 0.5 * p[k]:
+            hi += 1
+        return _FINE_GRID_DEG[hi] - _FINE_GRID_DEG[lo]
+
+    np.testing.assert_array_equal(_half_power_widths(patterns), [walk(p) for p in patterns])
+    flat = np.ones((1, _FINE_GRID_DEG.size))
+    assert _half_power_widths(flat)[0] == pytest.approx(180.0)
