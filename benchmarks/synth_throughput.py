@@ -47,7 +47,8 @@ def main() -> None:
     args = parser.parse_args()
 
     from meshtwin.parallel import ClusterConfig
-    from meshtwin.synth.generate import generate_scenario, line_of_sight_report
+    from meshtwin.synth.generate import generate_scenario
+    from meshtwin.synth.los_report import line_of_sight_report
     from meshtwin.synth.scenario import load_scenario
 
     print(

@@ -5,7 +5,8 @@ DT-mesh-Calibrated) on the four scenarios; writes table1_dba.{md,csv},
 table2_l1_accuracy.{md,csv}, table3_l2_power_loss_db.{md,csv}, results.json, report.md and
 figures into --out, with the paper's own numbers (measured on the real DeepSense 6G data) beside.
 
-    .venv/bin/python compare/paper_tables.py --out runs/paper            # the full benchmark
+    .venv/bin/python compare/paper_tables.py --out runs/paper --eval     # held out: report this
+    .venv/bin/python compare/paper_tables.py --out runs/paper            # development data
     .venv/bin/python compare/paper_tables.py --out runs/small --samples 120 --image 480x270
     .venv/bin/python compare/paper_tables.py --out /shared/paper --scheduler tcp://10.0.0.5:8786
 """
@@ -13,13 +14,21 @@ figures into --out, with the paper's own numbers (measured on the real DeepSense
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
 from tqdm import tqdm
 
 from meshtwin.benchmark import BenchmarkConfig, method_names, run_benchmark, scenario_files
 from meshtwin.benchmark.protocol import SCENARIO_SETS
-from meshtwin.cli._common import cluster_config, cluster_options, resume_option
+from meshtwin.cli._common import (
+    cluster_config,
+    cluster_options,
+    resume_option,
+    sigterm_as_interrupt,
+    split_option,
+)
+from meshtwin.cli._outdir import RUN_MARKERS, check_out, force_option
 from meshtwin.constants import MEASUREMENT_SUBCARRIERS
 
 
@@ -30,13 +39,14 @@ def _size(text: str) -> tuple[int, int]:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(
-        description=__doc__.splitlines()[0], parents=[resume_option(), cluster_options()]
+        description=__doc__.splitlines()[0],
+        parents=[resume_option(), split_option(), force_option(), cluster_options()],
     )
     p.add_argument(
         "--out",
         default="runs/paper",
-        help="run folder (data cached in OUT/data; a rerun resumes from the stages kept in "
-        "OUT/stages)",
+        help="run folder: created, or an earlier paper_tables run (resumed from the stages kept "
+        "in OUT/stages, data cached in OUT/data); another non-empty folder needs --force",
     )
     p.add_argument(
         "--set",
@@ -58,7 +68,11 @@ def main(argv=None) -> int:
     p.add_argument("--image", type=_size, default=None, metavar="WxH", help="image size override")
     p.add_argument("--calibration", type=int, default=100, help="calibration samples (100)")
     p.add_argument(
-        "--seeds", type=int, default=3, help="repeats of stochastic methods (3; paper 10)"
+        "--seeds",
+        type=int,
+        default=3,
+        help="repeats of the stochastic methods and, with the noisy perception, of its draws: "
+        "every twin row is a mean and standard deviation over the seeds (3; paper 10)",
     )
     p.add_argument("--perception", choices=["oracle", "noisy"], default="noisy")
     p.add_argument("--noise", default="mild", help="noise preset of the noisy perception")
@@ -112,6 +126,7 @@ def main(argv=None) -> int:
         image_size=a.image,
         calibration=a.calibration,
         seeds=a.seeds,
+        split=a.split,
         perception=a.perception,
         noise=a.noise,
         e2e_image_size=(h, w),
@@ -132,12 +147,25 @@ def main(argv=None) -> int:
         resume=not a.fresh,
     )
     t0 = time.perf_counter()
-    run_benchmark(
-        cfg,
-        a.out,
-        log=lambda m: print(f"paper_tables: {m}", flush=True),
-        progress=lambda it, **kw: tqdm(it, leave=False, **kw),
-    )
+    try:
+        check_out(a.out, "paper_tables", force=a.force)
+        with sigterm_as_interrupt():
+            run_benchmark(
+                cfg,
+                a.out,
+                log=lambda m: print(f"paper_tables: {m}", flush=True),
+                progress=lambda it, **kw: tqdm(it, leave=False, **kw),
+                marker=RUN_MARKERS["paper_tables"],
+            )
+    except KeyboardInterrupt:
+        print(
+            "paper_tables: interrupted; what was finished is kept, and the same command resumes",
+            file=sys.stderr,
+        )
+        return 130
+    except (ValueError, OSError) as err:
+        print(f"paper_tables: {err}", file=sys.stderr)
+        return 2
     print(f"paper_tables: done in {time.perf_counter() - t0:.0f} s; {a.out}/report.md")
     return 0
 

@@ -27,7 +27,11 @@ if TYPE_CHECKING:
     from meshtwin.propagation.base import SimulationResult
     from meshtwin.twin import DigitalTwin
 
-__all__ = ["AdaptationRun", "fit_adaptation"]
+__all__ = ["ADAPTATION_FILE", "AdaptationRun", "fit_adaptation"]
+
+#: The record ``meshtwin adapt`` writes into its --out (before 0.1.x+1 ``summary.json``, the name
+#: of a synthetic dataset's own record: ``adapt --force`` into a dataset folder replaced it).
+ADAPTATION_FILE = "adapt_run.json"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,7 +53,7 @@ class AdaptationRun:
         Linear method: :func:`meshtwin.tasks.evaluate` scores of the twin's and the adapted
         profiles on the calibration samples; None for materials.
     summary : dict
-        The content of ``summary.json``.
+        The content of ``adapt_run.json``.
     out_dir : Path
         The folder written.
     """
@@ -91,7 +95,7 @@ def _simulate_rows(
 ) -> tuple[list[tuple[int, DigitalTwin]], list[SimulationResult], list[dict]]:
     """Twins of the rows and their simulations; rows whose UE is inside a mesh are skipped."""
     from meshtwin.propagation.sionna_mesh import UEInsideMeshError
-    from meshtwin.workflows import twin_for_sample
+    from meshtwin.sample_twin import twin_for_sample
 
     l2, l1 = ds.site.l2, ds.site.l1
     twins, sims, skipped = [], [], []
@@ -202,7 +206,7 @@ def fit_adaptation(
         DeepSense-layout scenario folder with a ``site.json`` (synthetic: oracle or noisy
         perception reads its ground-truth sidecars).
     out_dir : str or PathLike
-        Folder to write (created): ``summary.json`` and, for the linear method,
+        Folder to write (created): ``adapt_run.json`` and, for the linear method,
         ``adaptation.npz`` and ``example_profiles.png``; for materials, ``materials.json`` and
         ``loss_curve.png``.
     calibration : int
@@ -292,7 +296,7 @@ def fit_adaptation(
             fit = _fit_materials(ds, twins, stage, iterations, samples_per_src, seed)
             summary |= {"fit": fit.to_dict()}
         summary["seconds"] = time.perf_counter() - t0
-        with atomic_write(stage / "summary.json") as f:
+        with atomic_write(stage / ADAPTATION_FILE) as f:
             json.dump(summary, f, indent=1, default=float)
     return AdaptationRun(
         method, solver, fit, len(twins), tuple(skipped), before, after, summary, out

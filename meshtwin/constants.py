@@ -136,20 +136,54 @@ UE_ANTENNA_HEIGHT_M: float = 1.6
 #: The twin scales its UE identification gate with it (:mod:`meshtwin.reconstruct.build`).
 UE_GPS_SIGMA_M: float = 0.5
 
+#: The per-axis GPS sigma [m] a site file states for each receiver class: a specification, what
+#: an operator knows from a datasheet, not the error a scenario draws. ``consumer``: a single-
+#: frequency consumer GNSS receiver in open sky (:data:`UE_GPS_SIGMA_M`). ``dgps``: a
+#: differential receiver (code DGPS with carrier smoothing, or RTK float), decimetre class, as
+#: the DeepSense testbed's UE carries (the paper: "DGPS").
+GPS_RECEIVER_SIGMA_M: MappingProxyType[str, float] = MappingProxyType(
+    {"consumer": UE_GPS_SIGMA_M, "dgps": 0.1}
+)
+
+#: Acceleration [m/s^2] the UE's track fit is designed for: passenger cars in urban traffic at
+#: 30-50 km/h accelerate at about 1 m/s^2 (P. S. Bokare, A. K. Maurya, "Acceleration-deceleration
+#: behaviour of various vehicle types", Transportation Research Procedia 25, 2017: the cars'
+#: acceleration falls from about 2.5 m/s^2 at a standstill to about 1 m/s^2 above 30 km/h).
+UE_TRACK_DESIGN_ACCEL_MPS2: float = 1.0
+
+#: GPS fix rate [Hz] the default track window is derived for: DeepSense 6G records about 10
+#: samples per second, each with its fix.
+UE_TRACK_DESIGN_RATE_HZ: float = 10.0
+
 #: The UE's position is fitted (constant velocity, :mod:`meshtwin.ue_track`) through at most
-#: this many latest GPS fixes of its pass (the benchmark's ``dt_mesh``): at 10 fixes per second
-#: two seconds of straight driving. Measured on the benchmark's test samples (i.i.d. fix errors),
-#: per scenario: the RMS distance to the true UE falls to 0.63-0.69 / 0.59-0.62 / 0.59-0.60 of the
-#: raw fix's at 10 / 20 / 40 fixes, so more buy little while the straight-line assumption weakens.
-UE_TRACK_FIXES: int = 20
+#: this many latest GPS fixes of its pass (the benchmark's ``dt_mesh``). Derived, not tuned: it is
+#: :func:`meshtwin.ue_track.track_window_fixes` for the default receiver's
+#: :data:`UE_GPS_SIGMA_M`, :data:`UE_TRACK_DESIGN_RATE_HZ` and
+#: :data:`UE_TRACK_DESIGN_ACCEL_MPS2`: the window whose expected squared error (the fit's noise,
+#: which falls with more fixes, plus the bias of a straight line through an accelerating car,
+#: which grows with the window's length squared) is least. 15 fixes: 1.4 s at 10 Hz.
+#: ``tests/test_ue_track.py`` checks that the function gives this value. (Until 0.1.x+1 it was
+#: 20, chosen from distances to the true UE on the benchmark's test samples, in a synthetic
+#: world whose cars never accelerate.)
+UE_TRACK_FIXES: int = 15
 
 #: A track fit needs this many fixes (with fewer the newest fix is used as it is).
 UE_TRACK_MIN_FIXES: int = 3
 
+#: A GPS fix of the track whose horizontal distance from a robust (Theil-Sen) line through the
+#: window exceeds this many of the receiver's per-axis sigmas is rejected as an outlier (a
+#: multipath jump, a glitch) before the least-squares fit. For Gaussian fix errors the distance
+#: is Rayleigh distributed: P(r > 5 sigma) = exp(-12.5) = 3.7e-6, so an honest fix is rejected
+#: about once in 18 000 windows of 15 fixes.
+UE_TRACK_OUTLIER_SIGMAS: float = 5.0
+
 #: The fitted direction of motion orients the UE's car only when its one-sigma uncertainty is
-#: at most this [deg]; else the car lies along the street (across the boresight). Three fixes
-#: of a 1 m GPS spanning 1 m point anywhere, and a car turned by 20 deg moves its antenna's
-#: image-based position by a metre.
+#: at most this [deg]; else the car lies along the street (across the boresight). Reasoning, not
+#: a fit to test samples: the fallback, the street's axis, is itself uncertain by a few degrees
+#: (a car's yaw in its lane, lane changes of about 3-5 deg), so a fitted direction is worth
+#: taking only where it is at least as certain; and at 3 deg a 4.5 m car's ends move by
+#: 0.12 m across, a quarter of a consumer fix's sigma. (Earlier releases also measured it on
+#: the benchmark's test samples; it is kept at the reasoned value, not re-tuned.)
 UE_HEADING_MAX_SIGMA_DEG: float = 3.0
 
 #: Classes the UE's own vehicle can have: the UE rides a passenger car (the DeepSense testbed's
@@ -210,6 +244,39 @@ TREE_TRUNK_RADIUS_M: float = 0.2
 #: building is at least one row of rooms, about 10 m, deep; the radio paths of the street only
 #: meet its facade and side walls, so a deeper true building changes nothing in front of it).
 BUILDING_MIN_DEPTH_M: float = 10.0
+
+# --- Associating instances across frames (meshtwin.sitetwin.associate) ------------------------
+# A segmenter numbers the instances of every image anew, so the site twin pairs each frame's
+# instances with the objects ("tracks") of the earlier frames from what perception gives: masks
+# (the BS camera is fixed, so a static object covers the same pixels in every frame) and range.
+# Both values below are set from the reasoning given with them, not fitted. Checked on
+# development data generated for the purpose (``meshtwin synth scenes/synth32.json --samples 30
+# --seed 1032 --width 480 --height 270``: a seen scenario at another seed, no benchmark sample),
+# 30 frames of ``noisy`` perception: at ``mild`` and ``harsh`` every static object of >= 50 px
+# (buildings, trees, poles, signs) fell in one track over all its frames and no track held two
+# objects (counted over the frames in which a perceived instance overlapped the object by an IoU
+# of at least 0.5); a range ratio of 1.2 instead split each ``harsh`` object into 2-3 tracks.
+
+#: Least occlusion-aware mask IoU (dimensionless) of a frame's instance and a track for them to
+#: be one object: the PASCAL VOC / COCO criterion for two masks of one object (IoU >= 0.5). A
+#: static object seen by a fixed camera repeats its mask up to segmentation noise (a bleed or
+#: erosion of 1-2 px moves the border of a mask tens of pixels across by a few per cent of its
+#: width), and the pixels of the track that a nearer object hides in the frame do not count
+#: against it (the occlusion by passing vehicles is why the IoU is occlusion-aware), so the same
+#: object stays above 0.5; two different objects, which share at most a border, stay below it.
+#: Above 0.5 a mask can also match at most one of two disjoint masks.
+ASSOCIATION_MIN_IOU: float = 0.5
+
+#: Largest ratio (dimensionless, >= 1) between a frame's range and a track's range on the pixels
+#: they share for them to be one object (the median over those pixels), and the factor by which
+#: a frame's range at a pixel must lie nearer than the track's remembered range to count as an
+#: occluder in front of it (or farther than the nearest track remembered there, as an occluder
+#: that has left). Stated reasoning: the ``noisy`` backend's harshest global depth-scale error
+#: (std 0.10 of the log-scale per frame, ``harsh``) gives a frame-to-frame log-ratio std of 0.14,
+#: and log(1.5) = 0.41 is 2.9 of those stds; an occluder in a street (a vehicle or person in
+#: front of a facade, a tree or a pole) stands at well under 2/3 of the range of what it hides,
+#: so it is told apart.
+ASSOCIATION_MAX_RANGE_RATIO: float = 1.5
 
 # --- Metrics ------------------------------------------------------------------------------------
 

@@ -46,6 +46,35 @@ CONNECT_TIMEOUT_S = 10.0
 ALLOWED_WORKER_DEATHS = 3
 
 
+#: Peak resident memory of one worker process [GiB]: 0.69-0.71 GiB measured while generating
+#: samples (docs/scaling.md), rounded up for the twin stage's meshes.
+WORKER_MEMORY_GIB = 1.0
+
+#: A LocalCluster runs at most this many worker processes per CPU core: each worker is a
+#: single-threaded process, and more than a few per core only add start-up and memory.
+MAX_WORKERS_PER_CORE = 4
+
+
+def max_local_workers() -> int:
+    """The most worker processes a LocalCluster may start on this machine: at most
+    :data:`MAX_WORKERS_PER_CORE` per core, and no more than the available memory holds at
+    :data:`WORKER_MEMORY_GIB` each (at least 1)."""
+    cores = default_workers()
+    limit = MAX_WORKERS_PER_CORE * cores
+    try:
+        import psutil
+
+        fit = int(psutil.virtual_memory().available / 2**30 / WORKER_MEMORY_GIB)
+        limit = min(limit, fit)
+    except (ImportError, OSError):
+        pass
+    return max(1, limit)
+
+
+#: Address schemes of a Dask scheduler (distributed's comm backends).
+SCHEDULER_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx", "inproc")
+
+
 class ClusterError(ValueError):
     """The cluster could not be reached or started (a bad ``--scheduler``, no workers)."""
 
@@ -82,11 +111,24 @@ class ClusterConfig:
         w = self.workers
         if w is not None and (isinstance(w, bool) or not isinstance(w, int) or w < 1):
             raise ValueError(f"workers: expected an integer >= 1, got {w!r}")
+        if w is not None and self.scheduler is None and w > max_local_workers():
+            raise ValueError(
+                f"workers: {w} worker processes do not fit this machine (at most "
+                f"{max_local_workers()}: {MAX_WORKERS_PER_CORE} per core of {default_workers()}, "
+                f"{WORKER_MEMORY_GIB:g} GiB each of the available memory); for more, start a "
+                "cluster of machines and pass --scheduler"
+            )
         if self.scheduler is not None:
             s = self.scheduler
             if not isinstance(s, str) or not s.strip() or any(c.isspace() for c in s):
                 raise ValueError(
                     f"scheduler: expected an address such as tcp://host:8786, got {s!r}"
+                )
+            scheme, _, rest = _scheduler_address(s).partition("://")
+            if scheme not in SCHEDULER_SCHEMES or not rest:
+                raise ValueError(
+                    f"scheduler: expected an address such as tcp://host:8786 (schemes "
+                    f"{', '.join(SCHEDULER_SCHEMES)}), got {s!r}"
                 )
         if not self.connect_timeout_s > 0:
             raise ValueError(
@@ -122,7 +164,7 @@ def _connect(address: str, timeout_s: float):
     t0 = time.monotonic()
     try:
         client = Client(_scheduler_address(address), timeout=timeout_s, set_as_default=False)
-    except (OSError, TimeoutError) as err:
+    except (OSError, TimeoutError, ValueError) as err:
         waited = time.monotonic() - t0
         raise ClusterError(
             f"--scheduler {address}: could not reach a Dask scheduler there within "

@@ -127,11 +127,24 @@ class SimulationRun:
     flags: tuple[str, ...]
 
     def to_dict(self) -> dict:
-        """The content of ``result.json``: the result's dict with ``seconds`` and ``flags``."""
+        """The content of ``result.json``: the result's dict with ``seconds``, ``flags`` and
+        ``twin_sha256``, the fingerprint of the simulated twin's ``twin.json``
+        (:func:`twin_fingerprint`), so that a view can tell a simulation of another twin."""
         d = self.result.to_dict()
         d["seconds"] = self.seconds
         d["flags"] = list(self.flags)
+        d["twin_sha256"] = twin_fingerprint(self.twin_dir)
         return d
+
+
+def twin_fingerprint(twin_dir: str | os.PathLike[str]) -> str | None:
+    """SHA-256 (hex) of a saved twin's ``twin.json`` bytes; None where it cannot be read."""
+    import hashlib
+
+    try:
+        return hashlib.sha256((Path(twin_dir) / "twin.json").read_bytes()).hexdigest()
+    except OSError:
+        return None
 
 
 def _check_ue(twin, twin_dir) -> None:

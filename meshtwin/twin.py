@@ -71,6 +71,25 @@ class PointReflector:
     azimuth_deg: float
     reflectance: float
 
+    def __post_init__(self) -> None:
+        pos = np.asarray(self.position_m, dtype=np.float64)
+        if pos.shape != (3,) or not np.all(np.isfinite(pos)):
+            raise ValueError(
+                f"point reflector position_m: expected 3 finite ENU coordinates [m], got "
+                f"{np.asarray(self.position_m).tolist()}"
+            )
+        if not np.isfinite(float(self.azimuth_deg)):
+            raise ValueError(
+                f"point reflector azimuth_deg: expected a finite angle, got {self.azimuth_deg!r}"
+            )
+        gamma = float(self.reflectance)
+        if not (np.isfinite(gamma) and gamma >= 0.0):
+            raise ValueError(
+                f"point reflector reflectance: expected a finite value >= 0 (linear), got "
+                f"{self.reflectance!r}"
+            )
+        object.__setattr__(self, "position_m", pos)
+
 
 @dataclasses.dataclass(frozen=True)
 class TwinObject:
@@ -376,6 +395,17 @@ class DigitalTwin:
         objects = []
         for o in d["objects"]:
             r = o["reflector"]
+            if r is not None:
+                try:
+                    PointReflector(
+                        np.array(r["position_m"], dtype=np.float64),
+                        float(r["azimuth_deg"]),
+                        float(r["reflectance"]),
+                    )
+                except ValueError as err:
+                    raise ValueError(
+                        f"{root / 'twin.json'}: object {o.get('name')!r}: {err}"
+                    ) from None
             objects.append(
                 TwinObject(
                     object_id=o["object_id"],
@@ -402,6 +432,13 @@ class DigitalTwin:
             ),
             CameraPose(np.array(c["position_m"]), c["heading_deg"], c["tilt_deg"], c["roll_deg"]),
         )
+        ue = np.array(d["ue"]["position_m"], dtype=np.float64)
+        # all NaN: no UE (a site twin's static part); anything else must be a position
+        if ue.shape != (3,) or not (np.all(np.isfinite(ue)) or np.all(np.isnan(ue))):
+            raise ValueError(
+                f"{root / 'twin.json'}: ue.position_m: expected 3 finite ENU coordinates [m] "
+                f"(or all NaN for no UE), got {ue.tolist()}"
+            )
         return cls(
             objects=tuple(objects),
             ground=mesh(d["ground"]),

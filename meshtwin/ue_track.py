@@ -19,9 +19,83 @@ import re
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from meshtwin.constants import UE_HEADING_MAX_SIGMA_DEG, UE_TRACK_MIN_FIXES
+from meshtwin.constants import (
+    UE_HEADING_MAX_SIGMA_DEG,
+    UE_TRACK_DESIGN_ACCEL_MPS2,
+    UE_TRACK_DESIGN_RATE_HZ,
+    UE_TRACK_MIN_FIXES,
+    UE_TRACK_OUTLIER_SIGMAS,
+)
 
-__all__ = ["TrackFit", "fit_track", "time_stamp_s", "track_for_row", "track_times"]
+__all__ = [
+    "TrackFit",
+    "fit_track",
+    "time_stamp_s",
+    "track_error_m",
+    "track_for_row",
+    "track_times",
+    "track_window_fixes",
+]
+
+#: The longest window :func:`track_window_fixes` considers (6 s at 10 Hz).
+_MAX_WINDOW_FIXES = 60
+
+
+def track_error_m(
+    num_fixes: int, sigma_m: float, rate_hz: float, accel_mps2: float
+) -> tuple[float, float]:
+    """RMS horizontal error [m] of the track fit's position and its bias [m] for ``num_fixes``
+    evenly spaced fixes of independent error ``sigma_m`` per axis, taken at ``rate_hz`` from a
+    car that accelerates along its path at ``accel_mps2``.
+
+    The noise part is exact for a least-squares line (variance sigma^2 (4n - 2) / (n (n + 1))
+    per axis, two axes). The bias is that of the line through x(t) = a t^2 / 2 at the fixes'
+    times, evaluated at the newest (about a T^2 / 12 for a window of length T).
+
+    Examples
+    --------
+    One fix is the fix itself; a long window of a cruising car beats it:
+
+    >>> rms, bias = track_error_m(1, 0.5, 10.0, 1.0)
+    >>> round(rms, 3), bias
+    (0.707, 0.0)
+    >>> track_error_m(20, 0.5, 10.0, 0.0)[0] < 0.35
+    True
+    """
+    n = int(num_fixes)
+    if n < 1 or not sigma_m >= 0 or not rate_hz > 0 or not np.isfinite(accel_mps2):
+        raise ValueError(
+            "track_error_m: expected num_fixes >= 1, sigma_m >= 0, rate_hz > 0 and a finite "
+            f"accel_mps2, got {num_fixes}, {sigma_m}, {rate_hz}, {accel_mps2}"
+        )
+    if n == 1:
+        return float(np.sqrt(2.0) * sigma_m), 0.0
+    t = np.arange(n) / float(rate_hz)
+    x = 0.5 * float(accel_mps2) * t**2
+    slope, intercept = np.polyfit(t, x, 1)
+    bias = float(intercept + slope * t[-1] - x[-1])
+    var = 2.0 * sigma_m**2 * (4 * n - 2) / (n * (n + 1))
+    return float(np.sqrt(var + bias**2)), bias
+
+
+def track_window_fixes(
+    sigma_m: float,
+    rate_hz: float = UE_TRACK_DESIGN_RATE_HZ,
+    accel_mps2: float = UE_TRACK_DESIGN_ACCEL_MPS2,
+) -> int:
+    """The number of latest fixes (>= :data:`~meshtwin.constants.UE_TRACK_MIN_FIXES`) whose
+    track fit has the least RMS error (:func:`track_error_m`) for a receiver of per-axis sigma
+    ``sigma_m`` [m]: a better receiver needs a shorter window, a faster fix rate a longer one.
+
+    Examples
+    --------
+    >>> track_window_fixes(0.5), track_window_fixes(0.1), track_window_fixes(1.0)
+    (15, 8, 20)
+    """
+    ns = range(UE_TRACK_MIN_FIXES, _MAX_WINDOW_FIXES + 1)
+    errors = [track_error_m(n, sigma_m, rate_hz, accel_mps2)[0] for n in ns]
+    return int(ns[int(np.argmin(errors))])
+
 
 #: DeepSense's ``time_stamp`` column: ``HH:MM:SS-microseconds`` (also ``HH:MM:SS.fraction``).
 _STAMP_RE = re.compile(r"^\s*(\d{1,2})[:\-](\d{2})[:\-](\d{2})(?:[.\-](\d{1,6}))?\s*$")
@@ -43,13 +117,17 @@ class TrackFit:
         One-sigma uncertainty of the velocity's direction [deg] for the given fix error
         (infinite without a velocity).
     num_fixes : int
-        Fixes the fit used.
+        Fixes the fit used (after rejecting outliers).
+    rejected : tuple of int
+        Positions (0-based, in the order given) of the fixes rejected as outliers
+        (:data:`~meshtwin.constants.UE_TRACK_OUTLIER_SIGMAS`).
     """
 
     position_m: NDArray
     velocity: NDArray | None
     heading_sigma_deg: float
     num_fixes: int
+    rejected: tuple[int, ...] = ()
 
     @property
     def heading_known(self) -> bool:
@@ -59,7 +137,17 @@ class TrackFit:
 
 
 def fit_track(fixes_m: ArrayLike, times: ArrayLike, sigma_m: float) -> TrackFit:
-    """Least-squares straight line at constant speed through a UE's fixes, at the newest time.
+    """Least-squares straight line at constant speed through a UE's fixes, at the newest time,
+    after rejecting outliers.
+
+    With at least :data:`~meshtwin.constants.UE_TRACK_MIN_FIXES` fixes, a robust line (Theil-Sen:
+    per axis the median of the pairwise slopes, then the median intercept) is fitted first; the
+    fixes farther from it than :data:`~meshtwin.constants.UE_TRACK_OUTLIER_SIGMAS` times
+    ``sigma_m`` are rejected (``TrackFit.rejected``) and the least-squares line goes through the
+    rest. A single glitch (a 1 km jump) therefore moves the fit by nothing, where it would drag
+    a plain least-squares line by a share of the jump. Where fewer than
+    :data:`~meshtwin.constants.UE_TRACK_MIN_FIXES` fixes remain, the position is the robust
+    line's and no velocity is given.
 
     Parameters
     ----------
@@ -88,6 +176,14 @@ def fit_track(fixes_m: ArrayLike, times: ArrayLike, sigma_m: float) -> TrackFit:
     >>> fit = fit_track(np.c_[10.0 * t, np.full(5, 8.0)], t, 1.0)
     >>> fit.position_m.round(6).tolist(), fit.velocity.round(6).tolist()
     ([4.0, 8.0], [10.0, 0.0])
+
+    One fix a kilometre off is rejected and changes nothing:
+
+    >>> bad = np.c_[10.0 * t, np.full(5, 8.0)]
+    >>> bad[2] += 1000.0
+    >>> fit = fit_track(bad, t, 1.0)
+    >>> fit.rejected, fit.position_m.round(6).tolist()
+    ((2,), [4.0, 8.0])
     """
     xy = np.asarray(fixes_m, dtype=np.float64)
     t = np.asarray(times, dtype=np.float64).reshape(-1)
@@ -106,13 +202,30 @@ def fit_track(fixes_m: ArrayLike, times: ArrayLike, sigma_m: float) -> TrackFit:
     if n < UE_TRACK_MIN_FIXES:
         return TrackFit(xy[-1].copy(), None, float("inf"), n)
     dt = t - t[-1]  # the intercept is the position at the newest time
+    robust_pos, robust_vel = _theil_sen(dt, xy)
+    dist = np.linalg.norm(xy - (robust_pos + dt[:, None] * robust_vel), axis=1)
+    keep = dist <= UE_TRACK_OUTLIER_SIGMAS * sigma_m
+    rejected = tuple(int(i) for i in np.flatnonzero(~keep))
+    if np.count_nonzero(keep) < UE_TRACK_MIN_FIXES:
+        return TrackFit(robust_pos, None, float("inf"), int(np.count_nonzero(keep)), rejected)
+    xy, dt, n = xy[keep], dt[keep], int(np.count_nonzero(keep))
     design = np.stack([np.ones(n), dt], axis=1)
     coef, *_ = np.linalg.lstsq(design, xy, rcond=None)
     position, velocity = coef[0], coef[1]
     speed = float(np.linalg.norm(velocity))
     slope_sigma = sigma_m / np.sqrt(np.sum((dt - dt.mean()) ** 2))
     heading = float(np.degrees(slope_sigma / speed)) if speed > 0 else float("inf")
-    return TrackFit(position, velocity, heading, n)
+    return TrackFit(position, velocity, heading, n, rejected)
+
+
+def _theil_sen(dt: NDArray, xy: NDArray) -> tuple[NDArray, NDArray]:
+    """Robust line through fixes ``xy`` (n, 2) [m] at times ``dt`` (n,), per axis: the median of
+    the pairwise slopes, then the median of ``xy - slope dt``. Returns (position at dt = 0 (2,),
+    velocity (2,))."""
+    i, j = np.triu_indices(dt.size, k=1)
+    slopes = (xy[j] - xy[i]) / (dt[j] - dt[i])[:, None]
+    velocity = np.median(slopes, axis=0)
+    return np.median(xy - dt[:, None] * velocity, axis=0), velocity
 
 
 def time_stamp_s(stamp: str) -> float | None:
@@ -168,14 +281,16 @@ def track_for_row(ds, row: int, num_fixes: int) -> tuple[NDArray, NDArray, dict]
         own fixes when ``num_fixes`` is 1.
     info : dict
         ``fixes`` (used), ``times`` (``"time_stamp"`` or ``"sample_index"``), ``shift_m`` (from
-        the newest fix to the fitted position) and ``heading_known``.
+        the newest fix to the fitted position), ``heading_known`` and ``rejected`` (the sample
+        indices of the fixes rejected as outliers, :func:`fit_track`).
     """
     from meshtwin.gps import enu_to_latlon, latlon_to_enu
     from meshtwin.sitetwin.rows import pass_rows
 
     own = np.asarray(ds.ue_latlon_deg[row], dtype=np.float64).reshape(-1, 2)
     if int(num_fixes) == 1:
-        return own[-1], own, {"fixes": 1, "times": None, "shift_m": 0.0, "heading_known": None}
+        info = {"fixes": 1, "times": None, "shift_m": 0.0, "heading_known": None, "rejected": []}
+        return own[-1], own, info
     rows = pass_rows(ds.index, ds.seq_index, row, num_fixes)
     site = ds.site
     ref = site.bs_latlon_deg
@@ -184,8 +299,14 @@ def track_for_row(ds, row: int, num_fixes: int) -> tuple[NDArray, NDArray, dict]
     times, kind = track_times([ds.time_stamp[r] for r in rows], ds.index[rows])
     fit = fit_track(xy, times, site.ue_gps_sigma_m)
     info = {"fixes": fit.num_fixes, "times": kind, "shift_m": 0.0, "heading_known": False}
-    if fit.velocity is None:  # too few fixes to fit: the row's own fix, exactly
+    info["rejected"] = [int(ds.index[rows[k]]) for k in fit.rejected]
+    if fit.velocity is None and not fit.rejected:  # too few fixes: the row's own fix, exactly
         return newest[-1], newest[-1:], info
+    if fit.velocity is None:  # outliers left too few fixes: the robust line's position
+        lat, lon, _ = enu_to_latlon(fit.position_m[None], *ref)
+        track = np.stack([lat, lon], axis=1)
+        info["shift_m"] = float(np.linalg.norm(fit.position_m - xy[-1]))
+        return track[-1], track, info
     ends = [fit.position_m]
     if fit.heading_known:
         ends = [fit.position_m + fit.velocity * (times[0] - times[-1]), fit.position_m]

@@ -11,11 +11,19 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 from PIL import Image, UnidentifiedImageError
 
 from meshtwin.data.site import Site, load_site
 from meshtwin.perception.base import PerceptionError, PerceptionResult
+from meshtwin.sample_twin import (
+    BuildError,
+    _sidecar_perception,
+    frame_seed,
+    sample_perception,
+    track_warning,
+    twin_for_sample,
+)
 
 if TYPE_CHECKING:
     from meshtwin.reconstruct.meshing import MeshingConfig
@@ -30,17 +38,15 @@ __all__ = [
     "build_and_save",
     "check_ue_fix",
     "codebooks_of_twin",
+    "frame_seed",
     "perceive",
     "read_image",
     "sample_perception",
+    "track_warning",
     "twin_for_sample",
 ]
 
 PathLike = str | os.PathLike[str]
-
-
-class BuildError(ValueError):
-    """The inputs of a build are inconsistent or unreadable (the message says which)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -248,7 +254,8 @@ def perceive(
     noise : str
         Noise preset of the ``noisy`` backend: ``"clean"``, ``"mild"`` or ``"harsh"``.
     seed : int
-        Seed of the ``noisy`` backend.
+        Run seed of the ``noisy`` backend; each frame is perceived with
+        :func:`frame_seed` of it and the frame's sample index (as the benchmark does).
     models : OnnxModelFiles, optional
         Model files of the ``onnx`` backend (required by it).
     recall_frames : int
@@ -327,17 +334,6 @@ def _perceive_photo(
     )
 
 
-def _sidecar_perception(ds, row: int, backend: str, noise: str, seed: int, shape):
-    """Oracle or noisy perception of a synthetic dataset row (from its ground-truth sidecars)."""
-    if backend == "oracle":
-        from meshtwin.perception.oracle import oracle_perception
-
-        return oracle_perception(ds.sidecar_paths[row], shape)
-    from meshtwin.perception.noisy import noisy_perception
-
-    return noisy_perception(ds.sidecar_paths[row], noise, seed, shape)
-
-
 def _perceive_sample(
     dataset: PathLike,
     index: int | None,
@@ -384,7 +380,7 @@ def _perceive_sample(
             return model.run(read_image(ds[r].image_path, ds.site))
         return _sidecar_perception(ds, r, backend, noise, row_seed, shape)
 
-    result = perceive_row(row, seed)
+    result = perceive_row(row, frame_seed(seed, int(ds.index[row])))
     t2 = time.perf_counter()
     source = {
         "dataset": str(Path(dataset).resolve()),
@@ -396,9 +392,9 @@ def _perceive_sample(
     if recall_frames:
         from meshtwin.sitetwin.recall import recall_for_row
 
-        # each earlier sample its own noise draw (the sample itself was perceived with ``seed``)
+        # each earlier frame its own draw: the one it has in this run (:func:`frame_seed`)
         def earlier(r: int) -> PerceptionResult:
-            return perceive_row(r, seed + 1 + int(ds.index[r]))
+            return perceive_row(r, frame_seed(seed, int(ds.index[r])))
 
         result, notes = recall_for_row(ds.index, row, result, recall_frames, earlier)
         source["recall"] = {"frames": int(recall_frames), "recalled": notes}
@@ -446,118 +442,17 @@ def build_and_save(
             source=inputs.source,
             ue_track_latlon_deg=inputs.ue_track_latlon_deg,
         )
+    messages = [str(w.message) for w in caught]
+    track_note = track_warning(inputs.source.get("gps_track"))
+    if track_note:
+        messages.append(track_note)
+        twin.info.setdefault("warnings", []).append(track_note)
     t_build = time.perf_counter()
     twin.save(out_dir)
     t_end = time.perf_counter()
     summary = twin.summary()
     timings = dict(inputs.timings_s, **summary["timings_s"], export=t_end - t_build)
-    return BuiltTwin(twin, summary, tuple(str(w.message) for w in caught), timings)
-
-
-def twin_for_sample(
-    ds,
-    row: int,
-    perception: str = "oracle",
-    noise: str = "mild",
-    seed: int = 0,
-    meshing=None,
-    *,
-    perceived: PerceptionResult | None = None,
-    ue_fix_latlon_deg: ArrayLike | None = None,
-    recall_frames: int = 0,
-    gps_track_fixes: int = 1,
-):
-    """Build the twin of one dataset row (synthetic data: oracle or noisy perception).
-
-    Warnings of the build (UE not seen, skipped meshes) are recorded in ``twin.info`` only.
-
-    Parameters
-    ----------
-    ds : meshtwin.data.Dataset
-        A synthetic dataset with its site (ground-truth sidecars).
-    row : int
-        Row of ``ds`` (0-based position, not the CSV's ``index``).
-    perception : {"oracle", "noisy"}
-    noise : str
-        Noise preset of the ``noisy`` backend: ``"clean"``, ``"mild"`` or ``"harsh"``.
-    seed : int
-        Base seed of the ``noisy`` backend; the row's sample index is added to it.
-    meshing : meshtwin.reconstruct.meshing.MeshingConfig, optional
-    perceived : PerceptionResult, optional
-        The row's perception already run (:func:`sample_perception` with the same arguments),
-        to build several twins of one sample without perceiving it again.
-    ue_fix_latlon_deg : array_like, shape (2,), optional
-        A UE GPS fix (latitude, longitude) [deg] in place of the row's own fixes (e.g. the true
-        position, to measure what the GPS error costs the twin).
-    recall_frames : int
-        Recall the static objects the row's perception missed from the perceptions of up to
-        this many of the latest earlier rows (:func:`meshtwin.sitetwin.recall.recall_for_row`;
-        0: none). The notes go to ``twin.info["recall"]``.
-    gps_track_fixes : int
-        Place the UE at a constant-velocity fit through up to this many latest fixes of its pass
-        (:func:`meshtwin.ue_track.track_for_row`; only earlier rows; 1: the row's own fix). The
-        fit's record goes to ``twin.info["gps_track"]``. Ignored with ``ue_fix_latlon_deg``.
-
-    Returns
-    -------
-    DigitalTwin
-    """
-    import warnings
-
-    from meshtwin.reconstruct.build import build_twin
-    from meshtwin.twin import TwinWarning
-
-    site = ds.site
-    per = perceived
-    if per is None:
-        per = sample_perception(ds, row, perception, noise, seed)
-    recall_notes = None
-    if recall_frames:
-        from meshtwin.sitetwin.recall import recall_for_row
-
-        def earlier(r):
-            return sample_perception(ds, r, perception, noise, seed)
-
-        per, recall_notes = recall_for_row(ds.index, row, per, recall_frames, earlier)
-    track_info = None
-    if ue_fix_latlon_deg is not None:
-        track = np.asarray(ue_fix_latlon_deg, dtype=np.float64).reshape(1, 2)
-    else:
-        from meshtwin.ue_track import track_for_row
-
-        _, track, track_info = track_for_row(ds, row, gps_track_fixes)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", TwinWarning)
-        twin = build_twin(
-            per,
-            site,
-            track[-1],
-            meshing=meshing,
-            ue_track_latlon_deg=track,
-            source={
-                "dataset": str(ds.root),
-                "index": int(ds.index[row]),
-                "perception": perception,
-                "site": site.to_dict(),
-            },
-        )
-    if recall_notes is not None:
-        twin.info["recall"] = {"frames": int(recall_frames), "recalled": recall_notes}
-    if track_info is not None and gps_track_fixes > 1:
-        twin.info["gps_track"] = track_info
-    return twin
-
-
-def sample_perception(
-    ds, row: int, perception: str = "oracle", noise: str = "mild", seed: int = 0
-) -> PerceptionResult:
-    """The oracle or noisy perception of one synthetic dataset row (from its sidecars); the
-    ``noisy`` backend is seeded with ``seed`` plus the row's sample index."""
-    site = ds.site
-    shape = (site.camera.intrinsics.height_px, site.camera.intrinsics.width_px)
-    if perception not in ("oracle", "noisy"):
-        raise BuildError(f"perception {perception!r} needs images and models; use oracle or noisy")
-    return _sidecar_perception(ds, row, perception, noise, seed + int(ds.index[row]), shape)
+    return BuiltTwin(twin, summary, tuple(messages), timings)
 
 
 def codebooks_of_twin(twin, site_file: str | None = None):

@@ -175,3 +175,61 @@ def test_the_fit_brings_the_ue_closer_and_knows_its_heading_on_long_tracks(tiny_
             heading = _enu(ds, track[1])[0] - _enu(ds, track[0])[0]
             assert np.sign(heading[0]) == (1 if row < 20 else -1)
     assert np.sqrt(np.mean(np.square(fitted))) < 0.75 * np.sqrt(np.mean(np.square(raw)))
+
+
+def test_the_default_window_is_the_derived_one():
+    from meshtwin.constants import UE_GPS_SIGMA_M, UE_TRACK_FIXES
+    from meshtwin.ue_track import track_window_fixes
+
+    assert track_window_fixes(UE_GPS_SIGMA_M) == UE_TRACK_FIXES
+
+
+def test_the_track_bias_is_the_analytic_one_for_a_long_window():
+    from meshtwin.ue_track import track_error_m
+
+    # a line fitted to a t^2 / 2 on [0, T], evaluated at T, misses by a T^2 / 12 (continuous
+    # limit of many fixes); the fitted line lies below the parabola's end
+    n, rate, a = 2001, 1000.0, 1.5
+    big_t = (n - 1) / rate
+    _, bias = track_error_m(n, 0.0, rate, a)
+    assert bias == pytest.approx(-a * big_t**2 / 12, rel=2e-3)
+
+
+def test_the_window_shrinks_with_a_better_receiver_and_a_harder_acceleration():
+    from meshtwin.ue_track import track_window_fixes
+
+    windows = [track_window_fixes(s) for s in (0.05, 0.1, 0.3, 0.5, 1.0)]
+    assert windows == sorted(windows) and windows[0] < windows[-1]
+    assert track_window_fixes(0.5, accel_mps2=3.0) < track_window_fixes(0.5, accel_mps2=0.5)
+
+
+def test_the_track_error_names_bad_arguments():
+    from meshtwin.ue_track import track_error_m
+
+    with pytest.raises(ValueError, match="num_fixes >= 1"):
+        track_error_m(0, 0.5, 10.0, 1.0)
+
+
+@pytest.mark.parametrize("bad", [0, 7, 14])
+def test_one_glitch_in_the_window_is_rejected_wherever_it_is(bad):
+    rng = np.random.default_rng(5)
+    t = np.arange(15) * 0.1
+    truth = np.c_[10.0 * t, np.full(15, 8.0)]
+    fixes = truth + rng.normal(0.0, 0.5, truth.shape)
+    clean = fit_track(fixes, t, 0.5)
+    fixes[bad] += [0.0, 1110.0]  # a 0.01 deg jump in latitude
+    fit = fit_track(fixes, t, 0.5)
+    assert fit.rejected == (bad,) and fit.num_fixes == 14
+    assert np.linalg.norm(fit.position_m - truth[-1]) < 1.0
+    assert clean.rejected == ()  # honest fixes are kept
+
+
+def test_a_window_of_mostly_outliers_keeps_the_robust_position_and_no_heading():
+    t = np.arange(5) * 0.1
+    fixes = np.c_[10.0 * t, np.full(5, 8.0)]
+    fixes[[1, 3]] += [[500.0, 0.0], [0.0, -700.0]]
+    fit = fit_track(fixes, t, 0.5)
+    assert fit.rejected == (1, 3) and fit.velocity is not None
+    fixes[[0, 2]] += [[0.0, 900.0], [-300.0, 0.0]]
+    fit = fit_track(fixes, t, 0.5)
+    assert fit.velocity is None and not fit.heading_known and len(fit.rejected) >= 3

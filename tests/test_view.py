@@ -67,7 +67,8 @@ def test_figures_and_csv_of_a_point_simulation(twin, tmp_path):
     from meshtwin.simulate_run import SimulationRun, read_simulation, write_simulation
 
     twin.save(tmp_path / "twin")
-    write_simulation(SimulationRun("twin", "point", _point_result(twin), 0.0, ()), tmp_path / "sim")
+    run = SimulationRun(str(tmp_path / "twin"), "point", _point_result(twin), 0.0, ())
+    write_simulation(run, tmp_path / "sim")
     back = read_simulation(tmp_path / "sim")
     np.testing.assert_allclose(back.path_vertices_m[2], [[-10, 14, 2]])
     report = write_views(tmp_path / "twin", tmp_path / "view", tmp_path / "sim", num_paths=2)
@@ -88,7 +89,8 @@ def test_old_result_without_vertices_still_loads_and_draws(twin, tmp_path):
     from meshtwin.simulate_run import SimulationRun, read_simulation, write_simulation
 
     twin.save(tmp_path / "twin")
-    write_simulation(SimulationRun("t", "point", _point_result(twin), 0.0, ()), tmp_path / "sim")
+    run = SimulationRun(str(tmp_path / "twin"), "point", _point_result(twin), 0.0, ())
+    write_simulation(run, tmp_path / "sim")
     d = json.loads((tmp_path / "sim" / "result.json").read_text())
     for p in d["paths"]:
         del p["vertices_m"]
@@ -127,3 +129,34 @@ def test_mesh_mode_carries_sionna_vertices(twin):
     paths = layout.select_paths(twin, result, 5)
     top, _ = layout.plan_extents(twin, paths)
     assert top.contains(np.vstack([p.vertices_m for p in paths])[:, :2]).all()
+
+
+def test_view_refuses_what_it_must_not_draw_or_overwrite(twin, make_twin, tmp_path, capsys):
+    twin.save(tmp_path / "twin")
+    sim = tmp_path / "sim"
+    assert main(["simulate", str(tmp_path / "twin"), "--out", str(sim)]) == 0
+    # a simulation of another twin (another UE position): refused, nothing drawn
+    other = make_twin(objects=[NEAR], ue_m=(-4.0, 30.0, 1.6), info=twin.info)
+    other.save(tmp_path / "other")
+    capsys.readouterr()
+    argv = ["view", str(tmp_path / "other"), "--sim", str(sim), "--out", str(tmp_path / "v")]
+    assert main(argv) == 2
+    assert "is a simulation of another twin" in capsys.readouterr().err
+    assert not (tmp_path / "v").exists()
+    # an unrelated folder is not overwritten without --force
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "top.png").write_bytes(b"my own picture")
+    base = ["view", str(tmp_path / "twin"), "--sim", str(sim)]
+    assert main([*base, "--out", str(mine)]) == 2
+    assert "not the output of 'meshtwin view'" in capsys.readouterr().err
+    assert (mine / "top.png").read_bytes() == b"my own picture"
+    # an earlier view is its own output: replaced
+    assert main([*base, "--out", str(tmp_path / "v2")]) == 0
+    assert main([*base, "--out", str(tmp_path / "v2")]) == 0
+    # bad margins are argparse errors, before anything is drawn
+    for margin in ("-1", "nan", "inf"):
+        with pytest.raises(SystemExit):
+            main([*base, "--margin", margin, "--out", str(tmp_path / "v3")])
+        assert "expected a finite number >= 0" in capsys.readouterr().err
+    assert not (tmp_path / "v3").exists()

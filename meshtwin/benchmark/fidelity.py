@@ -35,9 +35,9 @@ dataset's measured (noisy) powers. The built-in rows, top (best information) to 
 ``noisy_mild+all+coherent``  every completion step, the paths added coherently
 ``noisy_mild+all+hedged``  every completion step, the top 3 chosen for the expected DBA over
                 random path phases (:mod:`meshtwin.beams.decision`)
-``noisy_mild+all+exact_gps``  every completion step, built from the TRUE UE position as an
-                error-free GPS fix: a diagnosis row (what the GPS error and the UE identification
-                it drives cost the twin), not a method
+``noisy_mild+all+exact_gps``  every completion step, built from the TRUE position of the
+                UE's GPS antenna as an error-free GPS fix: a diagnosis row (what the GPS error
+                and the UE identification it drives cost the twin), not a method
 ``gps_los``     GPS-LoS, a reference that needs no twin
 ``gps_los_track``  GPS-LoS at the ``dt_mesh`` twin's GPS track fit (the same fixes, no image):
                 what the track fit alone gives the GPS-LoS reference
@@ -431,13 +431,14 @@ def _gps_los_track(ctx: FidelityContext, rows: NDArray) -> NDArray:
 
 @register_row("gps_los_exact")
 def _gps_los_exact(ctx: FidelityContext, rows: NDArray) -> NDArray:
-    return _steer_at_fixes(ctx, np.stack([exact_fix_latlon_deg(ctx, r) for r in rows]))
+    fixes = [exact_fix_latlon_deg(ctx, r, antenna="radio") for r in rows]
+    return _steer_at_fixes(ctx, np.stack(fixes))
 
 
 @register_row("noisy_mild+all+los_only")
 def _twin_los_only(ctx: FidelityContext, rows: NDArray) -> NDArray:
     from meshtwin.baselines.gps_los import gps_los_ranking
-    from meshtwin.workflows import twin_for_sample
+    from meshtwin.sample_twin import twin_for_sample
 
     meshing, seed, noise = _meshing(**_ALL), ctx.settings.seed, ctx.settings.noise
     fixes = _track_fixes()

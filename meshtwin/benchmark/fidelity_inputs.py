@@ -222,8 +222,8 @@ def scenario_for_dataset(path: str | Path, ds, summary: dict):
     FidelityError
         Missing or malformed file, or a scenario that does not match the dataset.
     """
-    from meshtwin.synth.generate import site_for
     from meshtwin.synth.scenario import ScenarioError, load_scenario
+    from meshtwin.synth.site_file import site_for
 
     try:
         s = load_scenario(path)

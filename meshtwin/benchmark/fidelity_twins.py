@@ -17,12 +17,18 @@ __all__ = ["SITE_TWIN_FRAMES", "exact_fix_latlon_deg", "mesh_twin_rankings"]
 SITE_TWIN_FRAMES = 30
 
 
-def exact_fix_latlon_deg(ctx, row: int) -> NDArray:
-    """The row's TRUE UE position (sidecar ``ue_position_m``) as a GPS fix (latitude, longitude)
-    [deg], shape (2,): an error-free GPS, for the ladder's diagnosis rows only."""
+def exact_fix_latlon_deg(ctx, row: int, antenna: str = "gps") -> NDArray:
+    """An error-free GPS fix of the row (latitude, longitude) [deg], shape (2,), for the
+    ladder's diagnosis rows only: ``antenna="gps"``, the true position of the UE's GPS antenna
+    (sidecar ``ue_gps_antenna_m``, the roof's centre), what a perfect receiver would report;
+    ``"radio"``, the true radio antenna (``ue_position_m``), which a roof-mounted offset may
+    move from the GPS antenna. Sidecars without ``ue_gps_antenna_m`` have the two in one place.
+    """
     from meshtwin.gps import enu_to_latlon
 
-    enu = np.asarray(ctx.sidecars[int(row)]["ue_position_m"], dtype=np.float64)[:2]
+    side = ctx.sidecars[int(row)]
+    key = "ue_gps_antenna_m" if antenna == "gps" and "ue_gps_antenna_m" in side else "ue_position_m"
+    enu = np.asarray(side[key], dtype=np.float64)[:2]
     lat, lon, _ = enu_to_latlon(enu, *ctx.ds.site.bs_latlon_deg)
     return np.array([float(lat), float(lon)])
 
@@ -40,7 +46,7 @@ def _frame_twin(
     """The per-frame twin of one row (recalling missed static objects from earlier rows, its UE
     fitted through the latest ``track_fixes`` GPS fixes of its pass, or at ``ue_fix_latlon_deg``
     when given)."""
-    from meshtwin.workflows import twin_for_sample
+    from meshtwin.sample_twin import twin_for_sample
 
     return twin_for_sample(
         ctx.ds,

@@ -107,8 +107,9 @@ class MethodContext:
     ----------
     cfg : BenchmarkConfig
     data : BenchmarkData
-    twins : TwinPredictions or None
-        None when no twin method runs.
+    twins : tuple of TwinPredictions, or None
+        One per perception seed (:func:`~meshtwin.benchmark.twins.twin_seeds`); None when no
+        twin method runs.
     out : Path
         Run folder (for fitted parameters written beside the results).
     log : callable
@@ -123,7 +124,7 @@ class MethodContext:
 
     cfg: BenchmarkConfig
     data: BenchmarkData
-    twins: TwinPredictions | None
+    twins: tuple[TwinPredictions, ...] | None
     out: Path
     log: Callable[[str], None]
     wrap: Callable
@@ -136,10 +137,24 @@ class MethodContext:
             self.cache[key] = make()
         return self.cache[key]
 
-    def require_twins(self) -> TwinPredictions:
+    def require_twins(self, seed: int = 0) -> TwinPredictions:
+        """The twins of perception seed ``seed`` (the only set where the perception has one)."""
         if self.twins is None:
             raise RuntimeError("this method needs the twin stage, which did not run")
-        return self.twins
+        if len(self.twins) == 1:
+            return self.twins[0]
+        if not 0 <= seed < len(self.twins):
+            raise ValueError(
+                f"no twins of seed {seed}: the run built seeds 0..{len(self.twins) - 1}"
+            )
+        return self.twins[seed]
+
+    def runs_of(self, method: Method) -> range:
+        """The seeds ``method`` runs with: every run seed for a stochastic method and for a twin
+        method whose twins differ by seed (noisy perception), else seed 0 alone."""
+        if method.stochastic or (method.twin and self.twins is not None and len(self.twins) > 1):
+            return range(self.cfg.seeds)
+        return range(1)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -155,7 +170,8 @@ class Method:
     trained_on : str
         One of :data:`TRAINED_ON`.
     stochastic : bool
-        Repeated over the run's seeds.
+        Repeated over the run's seeds (a twin method is repeated too, over the perception's
+        seeds, when the twins differ by seed).
     twin : str
         One of :data:`TWIN_KINDS`: which twin simulation it needs.
     predict : callable
@@ -230,14 +246,14 @@ def get_method(name: str) -> Method:
 
 
 def run_method(method: Method, ctx: MethodContext) -> MethodRankings:
-    """Run ``method`` once per seed (once with seed 0 when deterministic) and time it."""
-    seeds = range(ctx.cfg.seeds) if method.stochastic else range(1)
+    """Run ``method`` once per seed of :meth:`MethodContext.runs_of` and time it."""
+    seeds = ctx.runs_of(method)
     t0 = time.perf_counter()
     preds = [method.predict(ctx, seed) for seed in seeds]
     total = time.perf_counter() - t0
     per_sample = total / (len(preds) * max(len(ctx.data.test_keys), 1))
     if method.twin and method.name == f"dt_{method.twin}":
-        per_sample = ctx.require_twins().seconds_per_twin(method.twin) or per_sample
+        per_sample = ctx.require_twins(0).seconds_per_twin(method.twin) or per_sample
     return MethodRankings(
         method.name, tuple(p.rankings for p in preds), total, per_sample, preds[-1].artefact
     )
@@ -260,9 +276,10 @@ def _stacked(l2_rank: dict, l1_rank: dict, keys) -> Rankings:
     return Rankings(np.stack([l2_rank[k] for k in keys]), np.stack([l1_rank[k] for k in keys]))
 
 
-def _profiles(ctx: MethodContext, mode: str, keys) -> NDArray:
-    """Twin profiles (num_keys, 180) of ``mode`` (``"point"`` or ``"mesh"``)."""
-    twins = ctx.require_twins()
+def _profiles(ctx: MethodContext, mode: str, keys, seed: int) -> NDArray:
+    """Twin profiles (num_keys, 180) of ``mode`` (``"point"`` or ``"mesh"``) of perception seed
+    ``seed``."""
+    twins = ctx.require_twins(seed)
     table = twins.point_profiles if mode == "point" else twins.mesh_profiles
     return np.stack([table[k] for k in keys])
 
@@ -361,7 +378,7 @@ def _end_to_end(ctx: MethodContext, seed: int) -> Prediction:
 
 @register("dt_point", label="DT (point)", trained_on="nothing", stochastic=False, twin="point")
 def _dt_point(ctx: MethodContext, seed: int) -> Prediction:
-    return Prediction(_from_profiles(_profiles(ctx, "point", ctx.data.test_keys), ctx.data))
+    return Prediction(_from_profiles(_profiles(ctx, "point", ctx.data.test_keys, seed), ctx.data))
 
 
 def _fit_map(ctx: MethodContext, mode: str, target: str, seed: int) -> Prediction:
@@ -371,7 +388,7 @@ def _fit_map(ctx: MethodContext, mode: str, target: str, seed: int) -> Predictio
     from meshtwin.tasks import measured_profiles
 
     data = ctx.data
-    cal_prof = _profiles(ctx, mode, data.cal_keys)
+    cal_prof = _profiles(ctx, mode, data.cal_keys, seed)
     if target == "profile":
         meas = ctx.cached(
             "measured_cal", lambda: measured_profiles(data.powers_cal, data.l2.patterns)
@@ -391,7 +408,7 @@ def _fit_map(ctx: MethodContext, mode: str, target: str, seed: int) -> Predictio
         f"({'' if target == 'profile' else 'beam '}MSE {fit.summary['loss_identity']:.4f} -> "
         f"{fit.summary['loss_final']:.4f})"
     )
-    test_prof = _profiles(ctx, mode, data.test_keys)
+    test_prof = _profiles(ctx, mode, data.test_keys, seed)
     return Prediction(_from_profiles(fit.apply(test_prof), data), artefact=fit)
 
 
@@ -416,7 +433,7 @@ def _alternative(kind: str):
     rows' paths (:data:`~meshtwin.benchmark.twins.ALTERNATIVE_RANKINGS`)."""
 
     def predict(ctx: MethodContext, seed: int) -> Prediction:
-        l2_rank, l1_rank = ctx.require_twins().alternatives[kind]
+        l2_rank, l1_rank = ctx.require_twins(seed).alternatives[kind]
         return Prediction(_stacked(l2_rank, l1_rank, ctx.data.test_keys))
 
     return predict
@@ -424,7 +441,7 @@ def _alternative(kind: str):
 
 @register("dt_mesh", label="DT-mesh", trained_on="nothing", stochastic=False, twin="mesh")
 def _dt_mesh(ctx: MethodContext, seed: int) -> Prediction:
-    twins = ctx.require_twins()
+    twins = ctx.require_twins(seed)
     return Prediction(_stacked(twins.mesh_l2_rank, twins.mesh_l1_rank, ctx.data.test_keys))
 
 
@@ -437,7 +454,7 @@ def _dt_mesh(ctx: MethodContext, seed: int) -> Prediction:
 )
 def _dt_mesh_frame(ctx: MethodContext, seed: int) -> Prediction:
     """The ablation: the per-frame twin of visible surfaces only (no completion, no UE body)."""
-    twins = ctx.require_twins()
+    twins = ctx.require_twins(seed)
     return Prediction(_stacked(twins.frame_l2_rank, twins.frame_l1_rank, ctx.data.test_keys))
 
 
@@ -484,14 +501,14 @@ register(
 def _dt_mesh_calibrated(ctx: MethodContext, seed: int) -> Prediction:
     from meshtwin.adapt.material_fit import CalibrationSample, fit_materials
 
-    data, twins, cfg = ctx.data, ctx.require_twins(), ctx.cfg
+    data, twins, cfg = ctx.data, ctx.require_twins(seed), ctx.cfg
     cal = data.cal_keys
     pick = cal[:: max(1, len(cal) // max(cfg.material_samples, 1))][: cfg.material_samples]
     samples = [CalibrationSample(twins.twins[k], data.powers(k)) for k in pick]
     mfit = fit_materials(samples, data.l2, iterations=cfg.material_iterations)
-    mfit.save(ctx.out / "materials.json")
+    mfit.save(ctx.out / ("materials.json" if seed == 0 else f"materials_seed{seed}.json"))
     ctx.log(
-        f"dt_mesh_calibrated: materials fitted on {len(samples)} samples, loss "
+        f"dt_mesh_calibrated: seed {seed}: materials fitted on {len(samples)} samples, loss "
         f"{mfit.loss_curve[0]:.2f} -> {mfit.loss_curve[-1]:.2f} dB^2"
     )
     from meshtwin.parallel import run_tasks

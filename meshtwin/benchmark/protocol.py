@@ -19,12 +19,17 @@ from numpy.typing import NDArray
 from meshtwin.constants import MEASUREMENT_SUBCARRIERS, UE_TRACK_FIXES
 
 __all__ = [
+    "DATA_SPLITS",
+    "DEMO_METHODS",
+    "EVAL_SEED_OFFSET",
     "PAPER_NUMBERS",
     "SCENARIO_SETS",
     "BenchmarkConfig",
     "BenchmarkData",
     "SampleKey",
     "ScenarioSplit",
+    "data_folder",
+    "data_seed",
     "demo_config",
     "draw_calibration",
     "prepare_data",
@@ -37,6 +42,43 @@ SampleKey = tuple[str, int]
 
 #: Seed of the split and calibration draws.
 PROTOCOL_SEED = 0
+
+#: The data splits a run can be made on (``compare/README.md``, "Development and evaluation"):
+#: ``"dev"``, each scenario generated with its file's own seed, the data every earlier release
+#: was tuned and debugged on and on which every threshold, gate, prior and decision rule is
+#: tuned; ``"eval"``, the same scenarios generated with the seed plus :data:`EVAL_SEED_OFFSET`,
+#: which no tuning run uses: the held-out data that the reported numbers come from.
+DATA_SPLITS = ("dev", "eval")
+
+#: Added to a scenario file's seed for its evaluation data (``split="eval"``). Scenario seeds are
+#: 31-34 (and their harsh twins); 10 000 keeps every evaluation seed apart from every scenario's
+#: development seed and from the extra development worlds' seeds
+#: (:data:`DEV_WORLD_SEED_OFFSET`).
+EVAL_SEED_OFFSET = 10_000
+
+#: Added to a scenario file's seed, with k = 1, 2, ..., for extra development worlds of a seen
+#: scenario (``meshtwin synth SCENARIO --seed SEED+20000+k``): more tuning data that never
+#: overlaps the evaluation data.
+DEV_WORLD_SEED_OFFSET = 20_000
+
+
+def data_seed(scenario_seed: int, split: str) -> int:
+    """The seed a scenario's data of ``split`` is generated with (:data:`DATA_SPLITS`).
+
+    Examples
+    --------
+    >>> data_seed(31, "dev"), data_seed(31, "eval")
+    (31, 10031)
+    """
+    if split not in DATA_SPLITS:
+        raise ValueError(f"split: expected one of {list(DATA_SPLITS)}, got {split!r}")
+    return int(scenario_seed) + (EVAL_SEED_OFFSET if split == "eval" else 0)
+
+
+def data_folder(out: str | Path, split: str) -> Path:
+    """Where a run keeps its generated data of ``split``: ``OUT/data`` (dev), ``OUT/data-eval``."""
+    return Path(out) / ("data" if split == "dev" else f"data-{split}")
+
 
 #: The paper's own numbers, measured on the real DeepSense 6G data (scenarios 31-34), for the
 #: tables: DBA (Table I), L1 accuracy (Table II) and L2 power loss p50/p95 top-1/2/3 (Table III).
@@ -105,7 +147,12 @@ class BenchmarkConfig:
     calibration : int
         Calibration samples, half from the unseen scenario.
     seeds : int
-        Repeats of the stochastic methods (seeds ``0 .. seeds - 1``).
+        Repeats of the stochastic methods (seeds ``0 .. seeds - 1``); with the noisy perception
+        also the perception's draws, so that every twin row is a mean and a standard deviation
+        over the seeds (:func:`meshtwin.benchmark.twins.twin_seeds`).
+    split : {"dev", "eval"}
+        The data the run is made on (:data:`DATA_SPLITS`): development data (the scenario
+        files' seeds; tune here) or held-out evaluation data (report here).
     perception : str
         ``"oracle"`` or ``"noisy"`` (with ``noise``).
     noise : str
@@ -174,6 +221,7 @@ class BenchmarkConfig:
     unseen_calibration_pass_share: float = 0.2
     calibration: int = 100
     seeds: int = 3
+    split: str = "dev"
     perception: str = "noisy"
     noise: str = "mild"
     mesh_max_depth: int = 2
@@ -222,14 +270,34 @@ def scenario_files(scenario_set: str = "default") -> tuple[str, ...]:
     return files
 
 
-#: ``meshtwin demo`` keeps every DEMO_STRIDE-th sample of each scenario (100 of 600).
-DEMO_STRIDE = 6
+#: ``meshtwin demo`` keeps every DEMO_STRIDE-th sample of each scenario (50 of 600): every pass
+#: is still represented, and the demo finishes in about 15 minutes from nothing on 2 cores.
+DEMO_STRIDE = 12
+
+#: The rows ``meshtwin demo`` runs: every kind of method once (the references, the end-to-end
+#: network, the paper's point twin and its M, the mesh twin, its hedged ranking and its
+#: beam-power M). Left to the full benchmark (``compare/paper_tables.py``): the ablations
+#: ``dt_mesh_frame`` (a second trace per twin) and ``dt_mesh_coherent``, the other two
+#: adaptations, and ``dt_mesh_calibrated`` (a differentiable-RT fit and a re-trace of every test
+#: twin per seed: more than half of the demo's time before).
+DEMO_METHODS = (
+    "ceiling",
+    "gps_los",
+    "gps_los_track",
+    "end_to_end",
+    "dt_point",
+    "dt_point_adapt",
+    "dt_mesh",
+    "dt_mesh_hedged",
+    "dt_mesh_adapt_beams",
+)
 
 
 def demo_config(scenario_set: str = "default") -> BenchmarkConfig:
-    """The small benchmark of ``meshtwin demo``: every method, the four scenarios of a set
-    thinned to every :data:`DEMO_STRIDE`-th sample (every pass represented) at 320x180 (about
-    15 minutes on a 2-core CPU, data cached between runs)."""
+    """The small benchmark of ``meshtwin demo``: :data:`DEMO_METHODS` on the four scenarios of
+    a set thinned to every :data:`DEMO_STRIDE`-th sample (every pass represented) at 320x180,
+    two seeds (each a perception draw too); about 15 minutes on a 2-core CPU from nothing, less
+    with its data kept."""
     return BenchmarkConfig(
         scenarios=scenario_files(scenario_set),
         stride=DEMO_STRIDE,
@@ -237,14 +305,15 @@ def demo_config(scenario_set: str = "default") -> BenchmarkConfig:
         # at the carrier in the harsh set (its scenarios' radio.subcarriers is 1)
         mesh_subcarriers=MEASUREMENT_SUBCARRIERS if scenario_set == "default" else 1,
         image_size=(320, 180),
-        calibration=40,
+        calibration=30,
         seeds=2,
         mesh_samples_per_src=50_000,
         material_samples=6,
         material_iterations=8,
         e2e_image_size=(64, 112),
-        e2e_epochs=8,
+        e2e_epochs=5,
         sgd_epochs=1000,
+        methods=DEMO_METHODS,
     )
 
 
@@ -264,6 +333,8 @@ class ScenarioSplit:
     train, test, calib_pool : ndarray of int, shape (n,)
         Dataset rows: training rows (empty when unseen), test rows, and the rows the
         calibration set is drawn from (everything that is not test).
+    data_seed : int or None
+        The seed its data were generated with (:func:`data_seed`), where known.
     """
 
     name: str
@@ -273,6 +344,7 @@ class ScenarioSplit:
     train: NDArray
     test: NDArray
     calib_pool: NDArray
+    data_seed: int | None = None
 
 
 def split_scenario(name: str, seen: bool, ds, cfg: BenchmarkConfig, rng) -> ScenarioSplit:
@@ -374,6 +446,8 @@ def _scenario_for_run(path: str, cfg: BenchmarkConfig):
 
     s = load_scenario(path)
     changes = {}
+    if cfg.split != "dev":
+        changes["seed"] = data_seed(s.seed, cfg.split)
     if cfg.samples_per_scenario:
         changes["num_samples"] = cfg.samples_per_scenario
     if cfg.image_size:
@@ -401,7 +475,8 @@ def prepare_data(
     ----------
     cfg : BenchmarkConfig
     out : path-like
-        Run folder; the datasets live in ``out/data/<scenario>``.
+        Run folder; the datasets live in ``out/data/<scenario>`` (``out/data-eval/<scenario>``
+        for the evaluation split: :func:`data_folder`).
     log : callable
         Receives one line per scenario.
     cluster : meshtwin.parallel.Cluster, optional
@@ -411,15 +486,17 @@ def prepare_data(
     from meshtwin.data import read_scenario
     from meshtwin.synth.generate import generate_scenario
 
+    data_seed(0, cfg.split)  # a named error for an unknown split
     rng = np.random.default_rng(PROTOCOL_SEED)
     scen: list[ScenarioSplit] = []
     for path in cfg.scenarios:
         s = _scenario_for_run(path, cfg)
-        folder = Path(out) / "data" / s.name
+        folder = data_folder(out, cfg.split) / s.name
         thin = f" (every {cfg.stride}th of {s.num_samples})" if cfg.stride > 1 else ""
         log(
             f"data: {s.name}: {len(range(0, s.num_samples, cfg.stride))} samples{thin} at "
-            f"{s.image.width_px}x{s.image.height_px} ({'seen' if s.seen else 'unseen'}) -> {folder}"
+            f"{s.image.width_px}x{s.image.height_px} ({'seen' if s.seen else 'unseen'}, "
+            f"{cfg.split} data, seed {s.seed}) -> {folder}"
         )
         summary = generate_scenario(
             s, folder, cluster=cluster or cfg.cluster_config(), stride=cfg.stride, log=log
@@ -429,7 +506,8 @@ def prepare_data(
                 f"data: {s.name}: generated {summary['written']} samples "
                 f"({summary['samples_per_minute']:.0f}/min)"
             )
-        scen.append(split_scenario(s.name, s.seen, read_scenario(folder), cfg, rng))
+        split = split_scenario(s.name, s.seen, read_scenario(folder), cfg, rng)
+        scen.append(dataclasses.replace(split, data_seed=int(s.seed)))
     calib = draw_calibration(scen, cfg.calibration, rng)
     test_keys = tuple((s.name, int(r)) for s in scen for r in s.test)
     cal_keys = tuple((name, int(r)) for name, rows in calib.items() for r in rows)

@@ -4,6 +4,7 @@ report and the explainability figure."""
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -24,7 +25,12 @@ from meshtwin.benchmark.realism import scenario_realism
 from meshtwin.benchmark.results import Results
 from meshtwin.benchmark.resume import STAGE_DIR, StageStore, code_digest, run_digest
 from meshtwin.benchmark.scoring import dba_by_condition, score_methods
-from meshtwin.benchmark.twins import TwinPredictions, mesh_sim_config, simulate_twins
+from meshtwin.benchmark.twins import (
+    TwinPredictions,
+    mesh_sim_config,
+    simulate_twins,
+    twin_seeds,
+)
 from meshtwin.parallel import open_cluster
 
 __all__ = ["machine_description", "run_benchmark"]
@@ -51,6 +57,7 @@ def run_benchmark(
     out: str | Path,
     log: Callable[[str], None] = print,
     progress: Callable[..., object] | None = None,
+    marker: str | None = None,
 ) -> dict:
     """Run the whole benchmark; writes results.json, tables (Markdown and CSV) and figures.
 
@@ -65,6 +72,10 @@ def run_benchmark(
         Receives one line per stage.
     progress : callable, optional
         ``progress(iterable, desc=...)`` wrapper, e.g. ``tqdm.tqdm``.
+    marker : str, optional
+        File name written into ``out`` before anything else (a command's run marker,
+        :data:`meshtwin.cli._outdir.RUN_MARKERS`), so that a run stopped at any point is
+        recognised as that command's and resumed.
 
     Returns
     -------
@@ -77,6 +88,8 @@ def run_benchmark(
     cfg = dataclasses.replace(cfg, methods=tuple(m.name for m in methods))
     wrap = progress or (lambda it, **_: it)
     out = Path(out)
+    if marker:
+        _write_marker(out / marker)
     t_start = time.perf_counter()
     timings: dict[str, float] = {}
     code = code_digest()  # the code this run imports, before anyone can edit it
@@ -92,17 +105,10 @@ def run_benchmark(
         t0 = time.perf_counter()
         twins = None
         if any(m.twin for m in methods):
-            frame = any(m.twin == "mesh_frame" for m in methods)
-            use_mesh = frame or any(m.twin == "mesh" for m in methods)
-            name = "twins" + ("-mesh" if use_mesh else "") + ("-frame" if frame else "")
-
-            def twin_stage():
-                got = simulate_twins(data, cfg, use_mesh, wrap, log, frame=frame, cluster=cluster)
-                return got, time.perf_counter() - t0
-
-            digest = run_digest(cfg, data, with_seeds=False, code=code)
-            (twins, seconds), loaded = stages.load_or_run(name, digest, twin_stage)
-            resumed += [name] if loaded else []
+            twins, seconds, loaded = _twin_stages(
+                cfg, data, methods, stages, code, (wrap, log, cluster)
+            )
+            resumed += loaded
             timings["twins_and_simulation"] = seconds
         else:
             timings["twins_and_simulation"] = time.perf_counter() - t0
@@ -125,6 +131,8 @@ def run_benchmark(
         scenarios={
             s.name: {
                 "seen": bool(s.seen),
+                "split": cfg.split,
+                "data_seed": s.data_seed,
                 "n_test": int(s.test.size),
                 "test_rows": sorted(int(r) for r in s.test),
             }
@@ -135,7 +143,7 @@ def run_benchmark(
         timings_s=dict(timings, total=time.perf_counter() - t_start),
         config=dataclasses.asdict(cfg),
         calibration={n: len(v) for n, v in data.calibration.items()},
-        fallbacks=dict(twins.fallbacks) if twins else {"ue_inside_mesh": 0, "no_paths": 0},
+        fallbacks=_fallbacks(twins),
         extra={
             "machine": machine_description(),
             "realism": realism,
@@ -152,6 +160,52 @@ def run_benchmark(
     return d
 
 
+def _write_marker(path: Path) -> None:
+    from meshtwin._io import atomic_write
+
+    with atomic_write(path) as fh:
+        fh.write("a meshtwin benchmark run folder; rerun the same command to resume\n")
+
+
+def _twin_stages(cfg, data, methods, stages, code: str, how) -> tuple[tuple, float, list[str]]:
+    """The twin stage, once per perception seed (:func:`twin_seeds`), each seed its own
+    resumable stage; ``how`` is (progress wrapper, log, cluster). Returns (one
+    :class:`TwinPredictions` per seed, seconds, names of the stages loaded from ``stages``)."""
+    wrap, log, cluster = how
+    frame = any(m.twin == "mesh_frame" for m in methods)
+    use_mesh = frame or any(m.twin == "mesh" for m in methods)
+    name = "twins" + ("-mesh" if use_mesh else "") + ("-frame" if frame else "")
+
+    def twin_stage(seed: int):
+        ts = time.perf_counter()
+        got = simulate_twins(
+            data, cfg, use_mesh, wrap, log, frame=frame, cluster=cluster, seed=seed
+        )
+        return got, time.perf_counter() - ts
+
+    base = run_digest(cfg, data, with_seeds=False, code=code)
+    per_seed, seconds, loaded_names = [], 0.0, []
+    for seed in twin_seeds(cfg):
+        stage = f"{name}-seed{seed}"
+        digest = hashlib.sha256(f"{base} perception seed {seed}".encode()).hexdigest()
+        (got, sec), loaded = stages.load_or_run(stage, digest, lambda seed=seed: twin_stage(seed))
+        loaded_names += [stage] if loaded else []
+        per_seed.append(got)
+        seconds += sec
+    return tuple(per_seed), seconds, loaded_names
+
+
+def _fallbacks(twins: tuple[TwinPredictions, ...] | None) -> dict:
+    """Mesh-mode fallback counts of the twin stage, summed over the perception seeds (and
+    ``per_seed``, the counts of each, where there are several)."""
+    if not twins:
+        return {"ue_inside_mesh": 0, "no_paths": 0}
+    out = {k: sum(int(t.fallbacks[k]) for t in twins) for k in twins[0].fallbacks}
+    if len(twins) > 1:
+        out["per_seed"] = [dict(t.fallbacks) for t in twins]
+    return out
+
+
 def _explain(ctx: MethodContext, ranked: dict[str, MethodRankings]) -> None:
     """The explainability figure of the first unseen test sample whose UE the twin sees."""
     from PIL import Image
@@ -159,7 +213,7 @@ def _explain(ctx: MethodContext, ranked: dict[str, MethodRankings]) -> None:
     from meshtwin.explain import explain_sample
     from meshtwin.tasks import measured_profiles
 
-    data, twins = ctx.data, ctx.twins
+    data, twins = ctx.data, ctx.require_twins(0)
     assert isinstance(twins, TwinPredictions)
     seen = {s.name: s.seen for s in data.scenarios}
     keys = data.test_keys

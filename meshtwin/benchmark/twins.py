@@ -25,6 +25,7 @@ __all__ = [
     "mesh_sim_config",
     "meshing_config",
     "simulate_twins",
+    "twin_seeds",
     "twin_task",
 ]
 
@@ -75,6 +76,13 @@ class TwinPredictions:
         if self.seconds.get(mode, 0.0) <= 0:
             return None
         return (self.seconds["twin"] + self.seconds[mode]) / max(len(self.twins), 1)
+
+
+def twin_seeds(cfg: BenchmarkConfig) -> tuple[int, ...]:
+    """The perception seeds a run builds twins for: each of its seeds ``0 .. seeds - 1`` with
+    the noisy backend, so that every twin row's spread over the seeds covers the perception's
+    noise; seed 0 alone with the oracle, whose twins no seed changes."""
+    return tuple(range(max(int(cfg.seeds), 1))) if cfg.perception == "noisy" else (0,)
 
 
 def mesh_sim_config(cfg: BenchmarkConfig):
@@ -193,6 +201,9 @@ class TwinTaskSettings:
         Run the mesh mode; also simulate the per-frame twin in mesh mode (``dt_mesh_frame``).
     sim_cfg : MeshSimConfig or None
     l2, l1 : Codebook
+    seed : int
+        The run seed of the perception (each frame's draw:
+        :func:`meshtwin.sample_twin.frame_seed`).
     """
 
     perception: str
@@ -206,6 +217,7 @@ class TwinTaskSettings:
     sim_cfg: object
     l2: object
     l1: object
+    seed: int = 0
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -230,13 +242,13 @@ def twin_task(row: int, ds, settings: TwinTaskSettings) -> TwinTaskResult:
     """Build and simulate the twins of one dataset row: a pure function of its arguments, run
     on a cluster worker by :func:`simulate_twins` (or in this process)."""
     from meshtwin.propagation.point_reflector import simulate_point
-    from meshtwin.workflows import sample_perception, twin_for_sample
+    from meshtwin.sample_twin import sample_perception, twin_for_sample
 
     st = settings
     flags = {"ue_inside_mesh": 0, "no_paths": 0}
     seconds = {"twin": 0.0, "point": 0.0, "mesh": 0.0, "mesh_frame": 0.0}
     ta = time.perf_counter()
-    args = (ds, int(row), st.perception, st.noise, 0)
+    args = (ds, int(row), st.perception, st.noise, int(st.seed))
     per = sample_perception(*args)
     frame_twin = twin_for_sample(*args, perceived=per)
     twin = frame_twin
@@ -275,8 +287,10 @@ def simulate_twins(
     log: Callable[[str], None] = print,
     frame: bool = False,
     cluster=None,
+    seed: int = 0,
 ) -> TwinPredictions:
-    """Build and simulate the twin of every test and calibration sample.
+    """Build and simulate the twin of every test and calibration sample, for one perception
+    seed.
 
     Two twins per sample when the run completes its twins (``cfg.mesh_completion`` or
     ``cfg.mesh_ue_body``): the per-frame visible-surface twin, which the point mode (the
@@ -298,6 +312,9 @@ def simulate_twins(
         Also simulate the per-frame visible-surface twin in mesh mode (``dt_mesh_frame``).
     cluster : meshtwin.parallel.Cluster, optional
         Where the tasks run (default: this process).
+    seed : int
+        Run seed of the perception (:func:`twin_seeds`: one twin set per run seed with the
+        noisy backend).
     """
     from meshtwin.parallel import run_tasks
 
@@ -321,6 +338,7 @@ def simulate_twins(
         sim_cfg=mesh_sim_config(cfg) if use_mesh else None,
         l2=data.l2,
         l1=data.l1,
+        seed=int(seed),
     )
     twins, point, mesh, rank2, rank1 = {}, {}, {}, {}, {}
     frame2, frame1 = {}, {}
@@ -329,9 +347,12 @@ def simulate_twins(
     seconds = {"twin": 0.0, "point": 0.0, "mesh": 0.0, "mesh_frame": 0.0}
     for s in data.scenarios:
         rows = [int(r) for r in np.union1d(s.test, data.calibration.get(s.name, np.zeros(0, int)))]
-        done = run_tasks(twin_task, rows, cluster, args=(s.ds, settings), key=f"twin-{s.name}")
+        done = run_tasks(
+            twin_task, rows, cluster, args=(s.ds, settings), key=f"twin-{s.name}-seed{seed}"
+        )
         by_key = {}
-        for pos, res in wrap(done, desc=f"twins {s.name}", total=len(rows)):
+        desc = f"twins {s.name}" + (f" seed {seed}" if seed else "")
+        for pos, res in wrap(done, desc=desc, total=len(rows)):
             by_key[(s.name, rows[pos])] = res
         for key in sorted(by_key):  # dicts in sample order, wherever the tasks finished
             res = by_key[key]
@@ -351,7 +372,7 @@ def simulate_twins(
             if frame:
                 frame2[key], frame1[key] = res.frame_l2_rank, res.frame_l1_rank
     log(
-        f"twins: {len(twins)} twins built and simulated"
+        f"twins: seed {seed}: {len(twins)} twins built and simulated"
         + (f" (completion {meshing.completion}, UE body {meshing.ue_body})" if completed else "")
         + (f" (fallbacks: {flags})" if any(flags.values()) else "")
     )

@@ -17,7 +17,7 @@ from collections.abc import Sequence
 
 import meshtwin
 from meshtwin.cli import adapt, build, build_site, demo, selfcheck, simulate, synth, view
-from meshtwin.cli._common import HelpFormatter, OneLineErrorParser
+from meshtwin.cli._common import HelpFormatter, OneLineErrorParser, sigterm_as_interrupt
 
 __all__ = ["COMMANDS", "build_parser", "main"]
 
@@ -100,7 +100,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     -------
     int
         The process exit status (0 success, 1 a failed self-check, 2 bad input, 130
-        interrupted); argparse exits with 2 on a malformed command line. Bad input (a
+        interrupted by SIGINT or SIGTERM, with one line on stderr); argparse exits with 2 on a
+        malformed command line. Bad input (a
         ValueError, such as the project's own errors, or an OSError) is printed as one line
         ``meshtwin COMMAND: FILE or OPTION: reason`` on stderr; with ``--debug`` it is re-raised
         to show the traceback. Any other exception is a bug and always propagates.
@@ -111,7 +112,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 0
     try:
-        return int(args.func(args))
+        with sigterm_as_interrupt():
+            return int(args.func(args))
+    except KeyboardInterrupt:
+        if args.debug:
+            raise
+        print(
+            f"meshtwin {args.command}: interrupted; what was finished is kept, and the same "
+            "command resumes",
+            file=sys.stderr,
+        )
+        return 130
     except _input_error_types() as err:
         if args.debug:
             raise

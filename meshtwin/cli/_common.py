@@ -99,6 +99,19 @@ def positive_int(text: str) -> int:
     return _int_at_least(text, 1)
 
 
+def non_negative_float(text: str) -> float:
+    """A finite number >= 0 (a margin, a distance); an argparse ``type``."""
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return value
+
+
 def out_option(help: str, *, default: str | None = None) -> argparse.ArgumentParser:
     """``--out DIR``: required unless a default is given."""
     parser, _ = _parent()
@@ -143,12 +156,51 @@ def perception_options(
     group.add_argument("--perception", choices=list(choices), default=default, help=help)
     group.add_argument(
         "--noise",
-        default="mild",
+        default=None,
         metavar="PRESET",
         help="noise preset of --perception noisy: clean (exact oracle), mild or harsh "
-        "(depth, mask and class errors of increasing size; default mild)",
+        "(depth, mask and class errors of increasing size; default mild); an error with "
+        "another backend",
     )
     return parser
+
+
+#: The noise preset of ``--perception noisy`` when ``--noise`` is not given.
+DEFAULT_NOISE = "mild"
+
+#: The ONNX model options (dest names) of :func:`onnx_model_options`.
+_ONNX_DESTS = ("depth_model", "detector", "segmenter", "semantic")
+
+
+def check_perception_args(
+    args: argparse.Namespace, backend: str, *, seed_is_noise_only: bool = True
+) -> str:
+    """Refuse the perception options that do not apply to ``backend`` (one clear error, no
+    silently ignored option) and return the noise preset to use.
+
+    ``--noise`` (and, with ``seed_is_noise_only``, ``--seed``) apply to ``noisy`` only; the
+    ONNX model files to ``onnx`` only.
+
+    Raises
+    ------
+    meshtwin.workflows.BuildError
+        Naming the option and the backend it needs.
+    """
+    from meshtwin.workflows import BuildError
+
+    if backend != "noisy":
+        if getattr(args, "noise", None) is not None:
+            raise BuildError(f"--noise applies to --perception noisy, not to {backend}")
+        if seed_is_noise_only and getattr(args, "seed", None) is not None:
+            raise BuildError(
+                f"--seed seeds the noisy backend; --perception {backend} has no noise to seed"
+            )
+    if backend != "onnx":
+        for dest in _ONNX_DESTS:
+            if getattr(args, dest, None):
+                flag = "--" + dest.replace("_", "-")
+                raise BuildError(f"{flag} is a model of --perception onnx, not of {backend}")
+    return getattr(args, "noise", None) or DEFAULT_NOISE
 
 
 def meshing_options(*, ue: bool = True, description: str | None = None) -> argparse.ArgumentParser:
@@ -289,6 +341,26 @@ def resume_option() -> argparse.ArgumentParser:
     return parser
 
 
+def split_option() -> argparse.ArgumentParser:
+    """``--eval``: run the benchmark on the held-out evaluation data instead of the development
+    data (:data:`meshtwin.benchmark.protocol.DATA_SPLITS`)."""
+    from meshtwin.benchmark.protocol import EVAL_SEED_OFFSET
+
+    parser, _ = _parent()
+    parser.add_argument(
+        "--eval",
+        dest="split",
+        action="store_const",
+        const="eval",
+        default="dev",
+        help="run on the held-out evaluation data: every scenario generated with its seed plus "
+        f"{EVAL_SEED_OFFSET} (kept in --out/data-eval), data that no tuning run uses, where "
+        "reported numbers come from; without it, the development data (the scenario files' own "
+        "seeds, --out/data), on which thresholds and settings are tuned (compare/README.md)",
+    )
+    return parser
+
+
 def cluster_options() -> argparse.ArgumentParser:
     """``--workers K``, ``--scheduler ADDRESS`` and ``--gather``: where the per-sample work runs
     (:mod:`meshtwin.parallel`)."""
@@ -327,6 +399,28 @@ def cluster_config(args: argparse.Namespace):
     return ClusterConfig(workers=args.workers, scheduler=args.scheduler, gather=args.gather)
 
 
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """Within the block, SIGTERM (a job scheduler's stop, ``kill``) raises KeyboardInterrupt in
+    the main thread like Ctrl-C, so both end the same clean way; the previous handler comes
+    back after. Outside the main thread (a test's worker thread) nothing changes."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 class _RateBar:
     """A tqdm bar whose postfix is the rate in samples per minute, measured from the first
     update on (so neither samples skipped on resume nor the cluster's start-up count)."""
@@ -338,6 +432,10 @@ class _RateBar:
     def write(self, line: str) -> None:
         """Print a line above the bar (not through it)."""
         self.bar.write(line)
+
+    def close(self) -> None:
+        """Close the bar (leaving its last state on the terminal); closing twice is harmless."""
+        self.bar.close()
 
     def update(self, n: int = 1) -> None:
         self.bar.update(n)

@@ -10,10 +10,23 @@ cannot be written is always refused. Nothing is touched by the check.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["OWN_OUTPUT", "OutputFolderError", "check_out", "force_option"]
+__all__ = [
+    "LOCK_FILE",
+    "OWN_OUTPUT",
+    "RUN_MARKERS",
+    "OutputFolderError",
+    "check_out",
+    "force_option",
+    "lock_out",
+]
+
+#: The lock file a writing command holds in its --out while it runs (:func:`lock_out`).
+LOCK_FILE = ".meshtwin.lock"
 
 #: Per command: (marker files, any of which marks its output; files that mark another
 #: command's output instead).
@@ -21,16 +34,33 @@ OWN_OUTPUT: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "build": (("twin.json",), ("site_twin.json",)),
     "build-site": (("site_twin.json",), ()),
     "simulate": (("result.json",), ()),
-    "adapt": (("summary.json",), ("site.json",)),
+    "view": (("paths.csv",), ("twin.json", "result.json", "site.json")),
+    "adapt": (("adapt_run.json",), ("site.json", "summary.json")),
     "synth": (("site.json",), ()),
-    "demo": (("results.json", "report.md"), ()),
+    "demo": ((".meshtwin-demo", "results.json", "report.md"), (".meshtwin-paper-tables",)),
+    "paper_tables": (
+        (".meshtwin-paper-tables", "results.json", "report.md"),
+        (".meshtwin-demo",),
+    ),
 }
+
+#: The marker file a benchmark command writes into its --out before anything else
+#: (:func:`meshtwin.benchmark.run_benchmark`'s ``marker``), so that a run stopped at any point is
+#: recognised as the command's own and resumed.
+RUN_MARKERS: dict[str, str] = {"demo": ".meshtwin-demo", "paper_tables": ".meshtwin-paper-tables"}
 
 
 #: Per command: folders that mark its output too when the folder holds nothing else (a run
 #: stopped before its first result: ``meshtwin demo`` generates its data cache first, then
 #: keeps its finished stages).
-OWN_CACHE: dict[str, tuple[str, ...]] = {"demo": ("data", "stages")}
+OWN_CACHE: dict[str, tuple[str, ...]] = {
+    "demo": ("data", "data-eval", "stages"),
+    "paper_tables": ("data", "data-eval", "stages"),
+}
+
+
+#: How a command that is not a ``meshtwin`` subcommand is named in the messages.
+_LABELS = {"paper_tables": "compare/paper_tables.py"}
 
 
 class OutputFolderError(ValueError):
@@ -52,7 +82,7 @@ def force_option() -> argparse.ArgumentParser:
 def _is_own(folder: Path, command: str) -> bool:
     markers, others = OWN_OUTPUT[command]
     cache = OWN_CACHE.get(command, ())
-    entries = {e.name for e in folder.iterdir()}
+    entries = {e.name for e in folder.iterdir()} - {LOCK_FILE}
     if cache and entries and entries <= set(cache) and all((folder / c).is_dir() for c in entries):
         return True
     return any((folder / m).is_file() for m in markers) and not any(
@@ -89,10 +119,18 @@ def check_out(out: str | os.PathLike[str], command: str, *, force: bool = False)
     if path.is_dir():
         if not os.access(path, os.W_OK | os.X_OK):
             raise OutputFolderError(f"{where}: folder is not writable")
-        if not force and any(path.iterdir()) and not _is_own(path, command):
-            markers = " or ".join(OWN_OUTPUT[command][0])
+        busy = _lock_holder(path)
+        if busy is not None:
             raise OutputFolderError(
-                f"{where}: existing folder is not the output of 'meshtwin {command}' (no "
+                f"{where}: another meshtwin run (pid {busy}) is writing into this folder; wait "
+                "for it to finish, or choose another --out"
+            )
+        entries = [e for e in path.iterdir() if e.name != LOCK_FILE]
+        if not force and entries and not _is_own(path, command):
+            markers = " or ".join(OWN_OUTPUT[command][0])
+            label = _LABELS.get(command, f"meshtwin {command}")
+            raise OutputFolderError(
+                f"{where}: existing folder is not the output of '{label}' (no "
                 f"{markers}); choose another folder, or pass --force to write only this "
                 "command's files into it"
             )
@@ -105,3 +143,67 @@ def check_out(out: str | os.PathLike[str], command: str, *, force: bool = False)
     if not os.access(parent, os.W_OK | os.X_OK):
         raise OutputFolderError(f"{where}: cannot create it ({parent} is not writable)")
     return path
+
+
+def _lock_holder(folder: Path) -> int | None:
+    """The pid recorded in ``folder``'s lock file while another process holds the lock, else
+    None (no lock file, or a stale one that no process holds)."""
+    import fcntl
+
+    path = folder / LOCK_FILE
+    if not path.is_file():
+        return None
+    try:
+        with open(path, "a+") as fh:
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                fh.seek(0)
+                text = fh.read().strip()
+                return int(text) if text.isdigit() else -1
+            fcntl.flock(fh, fcntl.LOCK_UN)
+    except OSError:
+        return None
+    return None
+
+
+@contextlib.contextmanager
+def lock_out(out: str | os.PathLike[str]) -> Iterator[Path]:
+    """Hold an exclusive lock on ``--out`` while a command writes into it: two runs started
+    together into one folder (``synth --seed 1`` and ``--seed 2``) would otherwise both succeed
+    while one's samples overwrite the other's. The folder is created; the lock file
+    (:data:`LOCK_FILE`, holding this process's pid) is removed when the block ends; a stale one
+    that no process holds (after a kill) is taken over.
+
+    Raises
+    ------
+    OutputFolderError
+        Another process holds the lock.
+    """
+    import fcntl
+
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    fh = open(folder / LOCK_FILE, "a+")
+    locked = False
+    try:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.seek(0)
+            holder = fh.read().strip() or "?"
+            raise OutputFolderError(
+                f"--out {out}: another meshtwin run (pid {holder}) is writing into this folder; "
+                "wait for it to finish, or choose another --out"
+            ) from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(f"{os.getpid()}\n")
+        fh.flush()
+        locked = True
+        yield folder
+    finally:
+        if locked:  # a finished run leaves no lock file behind; a killed one leaves a stale one
+            with contextlib.suppress(OSError):
+                (folder / LOCK_FILE).unlink()
+        fh.close()  # releases the lock

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 
 from meshtwin.cli._common import (
     HelpFormatter,
+    check_perception_args,
     meshing_config,
     meshing_options,
     out_option,
@@ -146,6 +147,7 @@ def run(args: argparse.Namespace) -> int:
     """Fit on the calibration samples, write the fit and print one line on it."""
     from meshtwin.adapt_run import fit_adaptation
 
+    noise = check_perception_args(args, args.perception, seed_is_noise_only=False)
     check_out(args.out, "adapt", force=args.force)
     fitted = fit_adaptation(
         args.dataset,
@@ -159,7 +161,7 @@ def run(args: argparse.Namespace) -> int:
         samples_per_src=args.samples_per_src,
         max_depth=args.max_depth,
         perception=args.perception,
-        noise=args.noise,
+        noise=noise,
         seed=args.seed,
         meshing=meshing_config(args) if args.mode == "mesh" else None,
     )
@@ -170,6 +172,6 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     print(
-        f"meshtwin adapt: wrote {fitted.out_dir}/summary.json ({fitted.summary['seconds']:.1f} s)"
+        f"meshtwin adapt: wrote {fitted.out_dir}/adapt_run.json ({fitted.summary['seconds']:.1f} s)"
     )
     return 0

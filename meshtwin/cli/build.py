@@ -7,6 +7,7 @@ import sys
 
 from meshtwin.cli._common import (
     HelpFormatter,
+    check_perception_args,
     meshing_config,
     meshing_options,
     onnx_model_options,
@@ -91,7 +92,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                 "noisy (oracle degraded by --noise), onnx (your model files); default "
                 "oracle for a dataset sample, onnx for --image",
             ),
-            seed_option("seed of the noisy backend (default 0)", group="perception"),
+            seed_option(
+                "seed of the noisy backend (default 0); each frame's draw is mixed from it and "
+                "the frame's sample index, as in the benchmark; an error with another backend",
+                default=None,
+                group="perception",
+            ),
             onnx_model_options(),
             meshing_options(),
         ],
@@ -113,8 +119,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         default=None,
         help="a dataset sample: place the UE at a straight-line, constant-speed fit through the "
         "N latest GPS fixes of its pass (seq_index), the sample's own included; a fix errs by "
-        "about a metre, the fit by about half of that (only earlier samples are read; default "
-        "20, the benchmark's dt_mesh; 1 takes the sample's own fix; not with --image)",
+        "about a metre, the fit by about half of that; a fix more than 5 sigma from a robust "
+        "line through the others is rejected, with a warning (only earlier samples are read; "
+        "default 15, the benchmark's dt_mesh; 1 takes the sample's own fix; not with --image)",
     )
     site_twin = p.add_argument_group("site twin")
     site_twin.add_argument(
@@ -176,6 +183,21 @@ def _gps_track(args: argparse.Namespace) -> int:
     return BenchmarkConfig(scenarios=()).mesh_gps_track_fixes if n is None else n
 
 
+def _check_inputs(args: argparse.Namespace) -> str:
+    """Refuse the options that do not apply to the chosen input and backend; the noise preset."""
+    from meshtwin.workflows import BuildError
+
+    if args.dataset and args.ue_gps is not None:
+        raise BuildError(
+            "--ue-gps is the fix of an --image; a dataset sample's UE fix is its own "
+            "(DATASET_DIR's GPS files): drop --ue-gps, or build the photo with --image"
+        )
+    if args.image and args.index is not None:
+        raise BuildError("--index picks a sample of DATASET_DIR; --image is one photo")
+    backend = args.perception or ("onnx" if args.image else "oracle")
+    return check_perception_args(args, backend)
+
+
 def run(args: argparse.Namespace) -> int:
     """Perceive, build and save the twin; print its summary and the time per stage."""
     import time
@@ -183,6 +205,7 @@ def run(args: argparse.Namespace) -> int:
     from meshtwin.workflows import build_and_save, perceive
 
     t0 = time.perf_counter()
+    noise = _check_inputs(args)
     recall = _recall_frames(args)
     track = _gps_track(args)
     check_out(args.out, "build", force=args.force)
@@ -195,8 +218,8 @@ def run(args: argparse.Namespace) -> int:
         ue_gps=args.ue_gps,
         site=args.site,
         perception=args.perception,
-        noise=args.noise,
-        seed=args.seed,
+        noise=noise,
+        seed=args.seed or 0,
         models=_models(args),
     )
     config = meshing_config(args)

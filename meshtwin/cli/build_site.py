@@ -6,6 +6,7 @@ import argparse
 
 from meshtwin.cli._common import (
     HelpFormatter,
+    check_perception_args,
     meshing_config,
     meshing_options,
     out_option,
@@ -56,7 +57,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                 "perception backend of the frames: oracle (ground-truth sidecars of "
                 "synthetic data, default) or noisy (oracle degraded by --noise)",
             ),
-            seed_option("seed of the noisy backend (default 0)", group="perception"),
+            seed_option(
+                "seed of the noisy backend (default 0; each frame's draw is mixed from it and "
+                "the frame's sample index); an error with the oracle",
+                default=None,
+                group="perception",
+            ),
             meshing_options(ue=False),
         ],
     )
@@ -101,6 +107,7 @@ def run(args: argparse.Namespace) -> int:
     from meshtwin.workflows import BuildError
 
     t0 = time.perf_counter()
+    noise = check_perception_args(args, args.perception)
     check_out(args.out, "build-site", force=args.force)
     ds = read_dataset(args.dataset, site=load_site(args.site) if args.site else None)
     if ds.site is None:
@@ -110,8 +117,8 @@ def run(args: argparse.Namespace) -> int:
         ds,
         rows,
         args.perception,
-        args.noise,
-        args.seed,
+        noise,
+        args.seed or 0,
         quantile=args.quantile,
         meshing=meshing_config(args),
     )

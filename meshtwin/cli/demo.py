@@ -12,17 +12,20 @@ from meshtwin.cli._common import (
     out_option,
     resume_option,
     samples_option,
+    split_option,
 )
-from meshtwin.cli._outdir import check_out, force_option
+from meshtwin.cli._outdir import RUN_MARKERS, check_out, force_option
 
 __all__ = ["add_parser", "run"]
 
 _DESCRIPTION = """\
-Generate the four synthetic scenarios at reduced size (every 6th sample, cached
-between runs), build twins, run every registered method (GPS-LoS, end-to-end, DT
-point and its adaptations, DT-mesh, DT-mesh-frame, the mesh adaptations and
-DT-mesh-Calibrated), print the paper's three tables and write report.md,
-results.json and figures into --out.
+Generate the four synthetic scenarios at reduced size (every 12th sample at
+320x180, cached between runs), build twins (one set per seed: each seed is a
+perception draw), run the demo's rows (the ceiling, GPS-LoS, GPS-LoS-track,
+end-to-end, DT point and DT-Adapt, DT-mesh, DT-mesh-hedged, DT-mesh-Adapt-beams;
+--all-methods for every registered one), print the paper's three tables and
+write report.md, results.json and figures into --out. About 15 minutes from
+nothing on a 2-core CPU. The full benchmark is compare/paper_tables.py.
 """
 
 
@@ -45,6 +48,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                 f"{DEMO_STRIDE}th of its samples (the default)"
             ),
             resume_option(),
+            split_option(),
             cluster_options(),
         ],
     )
@@ -55,6 +59,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         default="default",
         help="scenario set: default (scenes/, like the real DeepSense scenarios) or harsh "
         "(scenes/harsh/, the first release's harder scenarios with the 3GPP codebook)",
+    )
+    p.add_argument(
+        "--all-methods",
+        action="store_true",
+        help="run every registered method, the ablations and DT-mesh-Calibrated included "
+        "(several times longer)",
     )
     p.set_defaults(func=run)
     return p
@@ -78,20 +88,25 @@ def run(args: argparse.Namespace) -> int:
         scheduler=cluster.scheduler,
         gather=cluster.gather,
         resume=not args.fresh,
+        split=args.split,
     )
+    if args.all_methods:
+        cfg = dataclasses.replace(cfg, methods=None)
     if args.samples:
         cfg = dataclasses.replace(cfg, samples_per_scenario=args.samples, stride=1)
     size = f"the first {args.samples}" if args.samples else f"every {cfg.stride}th of the"
     t0 = time.perf_counter()
     print(
         f"meshtwin demo: the benchmark at reduced size ({size} samples of each {args.scenario_set}"
-        f" scenario at {cfg.image_size[0]}x{cfg.image_size[1]}, {cfg.seeds} seeds) -> {args.out}"
+        f" scenario at {cfg.image_size[0]}x{cfg.image_size[1]}, {cfg.split} data, {cfg.seeds} "
+        f"seeds) -> {args.out}"
     )
     run_benchmark(
         cfg,
         args.out,
         log=lambda m: print(f"meshtwin demo: {m}", flush=True),
         progress=lambda it, **kw: tqdm(it, leave=False, **kw),
+        marker=RUN_MARKERS["demo"],
     )
     out = Path(args.out)
     for name in ("table1_dba", "table2_l1_accuracy", "table3_l2_power_loss_db"):

@@ -14,7 +14,7 @@ from meshtwin.cli._common import (
     samples_option,
     seed_option,
 )
-from meshtwin.cli._outdir import check_out, force_option
+from meshtwin.cli._outdir import check_out, force_option, lock_out
 
 __all__ = ["add_parser", "run"]
 
@@ -90,18 +90,18 @@ def run(args: argparse.Namespace) -> int:
         f"meshtwin synth: {scenario.name}: {scenario.num_samples} samples at "
         f"{scenario.image.width_px}x{scenario.image.height_px} -> {args.out}"
     )
-    with progress_bar(scenario.num_samples, scenario.name) as bar:
-        try:
+    try:
+        with lock_out(args.out), progress_bar(scenario.num_samples, scenario.name) as bar:
+            check_folder(args.out, scenario)  # again, now that no other run can write there
             summary = generate_scenario(
                 scenario, args.out, cluster=cluster, progress=bar.update, log=bar.write
             )
-        except KeyboardInterrupt:
-            bar.close()
-            print(
-                "meshtwin synth: interrupted; finished samples are kept, rerun to resume",
-                file=sys.stderr,
-            )
-            return 130
+    except KeyboardInterrupt:
+        print(
+            "meshtwin synth: interrupted; finished samples are kept, rerun to resume",
+            file=sys.stderr,
+        )
+        return 130
     t = summary["mean_timings_s_per_sample"]
     print(
         f"meshtwin synth: wrote {summary['written']} samples, skipped {summary['skipped']} "

@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from meshtwin.cli._common import HelpFormatter, out_option
+from meshtwin.cli._common import HelpFormatter, non_negative_float, non_negative_int, out_option
+from meshtwin.cli._outdir import check_out, force_option
 
 __all__ = ["add_parser", "run"]
 
@@ -38,17 +39,24 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         description=_DESCRIPTION,
         epilog=_EPILOG,
         formatter_class=HelpFormatter,
-        parents=[out_option("folder for the figures (created; its four files are replaced)")],
+        parents=[
+            out_option(
+                "folder for the figures: created, or an earlier view whose four files are "
+                "replaced (other files kept); another non-empty folder needs --force"
+            ),
+            force_option(),
+        ],
     )
     p.add_argument("twin", metavar="TWIN_DIR", help="folder written by meshtwin build")
     p.add_argument(
         "--sim",
         metavar="SIM_DIR",
-        help="folder written by meshtwin simulate for this twin (without it no paths are drawn)",
+        help="folder written by meshtwin simulate for this twin (without it no paths are drawn); "
+        "a simulation of another twin, or of this one before it was rebuilt, is refused",
     )
     p.add_argument(
         "--paths",
-        type=int,
+        type=non_negative_int,
         default=5,
         metavar="N",
         help="how many of the strongest paths to draw (default 5)",
@@ -61,7 +69,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     )
     p.add_argument(
         "--margin",
-        type=float,
+        type=non_negative_float,
         default=5.0,
         metavar="M",
         help="margin of the top and side views around the BS, the UE and the paths [m] (default 5)",
@@ -74,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
     """Draw, write the four files and print what was drawn."""
     from meshtwin.view import write_views
 
+    check_out(args.out, "view", force=args.force)
     try:
         report = write_views(
             args.twin,

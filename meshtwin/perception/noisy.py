@@ -31,7 +31,12 @@ Instance and mask effects (on the id image):
 6. **scores**: every score is multiplied by ``U(1 - score_noise, 1)`` (oracle scores are 1, so
    scores are drawn in ``[1 - score_noise, 1]``).
 7. Boxes are recomputed from the new masks (:func:`~meshtwin.perception.base.boxes_from_masks`);
-   instances whose masks became empty are dropped. Ids are never renumbered.
+   instances whose masks became empty are dropped.
+8. **renumbering** (always, whatever the config): the kept instances get the ids ``1..n`` in an
+   order drawn from their own random stream, as a real segmenter numbers the instances of each
+   image independently. The ids of the ground truth never reach the output, so nothing
+   downstream can associate instances across frames (or with the truth) by id: that has to be
+   done from the masks and depth (:mod:`meshtwin.sitetwin.associate`).
 
 Depth effects (on the depth image, independently of the masks):
 
@@ -48,7 +53,8 @@ Depth effects (on the depth image, independently of the masks):
    :data:`MIN_DEPTH_M`.
 6. Sky pixels are set to inf. The result is float32, never NaN.
 
-With every effect off (the ``clean`` preset) the arrays are returned unchanged.
+With every effect off (the ``clean`` preset) depth and masks are returned unchanged, up to the
+renumbering of the instances.
 """
 
 from __future__ import annotations
@@ -105,6 +111,7 @@ _OBJECT_CLASSES: tuple[str, ...] = tuple(c for c in CLASSES if c not in ("none",
 # One random stream per effect (second word of the seed), so effects do not share draws.
 _STREAM_MISS, _STREAM_CONFUSION, _STREAM_SPURIOUS, _STREAM_SCORE = 1, 2, 3, 4
 _STREAM_LOWFREQ, _STREAM_IID, _STREAM_GLOBAL = 5, 6, 7
+_STREAM_RENUMBER = 8
 
 
 @dataclasses.dataclass(frozen=True)
@@ -430,10 +437,12 @@ def degrade(result: PerceptionResult, config: NoiseConfig | str, seed: int) -> P
     Returns
     -------
     PerceptionResult
-        Backend ``"noisy:<preset>"`` (``"noisy:custom"`` for a config that is no preset). Ids of
-        kept instances are unchanged, spurious instances get ids above the largest input id,
-        instances whose mask became empty are dropped, boxes match the new masks. Depth is
-        float32 with inf for sky (and for any unknown input pixel), never NaN.
+        Backend ``"noisy:<preset>"`` (``"noisy:custom"`` for a config that is no preset).
+        Instances whose mask became empty are dropped, boxes match the new masks, and the kept
+        instances (spurious ones included) are renumbered ``1..n`` in a random order drawn from
+        ``seed`` (:func:`_renumber`): an output id says nothing about the input id, and the ids of
+        two frames or two seeds are unrelated. Depth is float32 with inf for sky (and for any
+        unknown input pixel), never NaN.
     """
     if not isinstance(result, PerceptionResult):
         raise PerceptionError(f"result must be a PerceptionResult, got {type(result).__name__}")
@@ -524,13 +533,41 @@ def degrade(result: PerceptionResult, config: NoiseConfig | str, seed: int) -> P
         instances = kept
 
     depth = _degrade_depth(result.depth_m, cfg, seed)
-    return PerceptionResult(
-        depth,
-        np.array(labels, dtype=np.int32, copy=True),
-        tuple(instances[k] for k in sorted(instances)),
-        result.depth_kind,
-        f"noisy:{name}",
-    )
+    labels, renumbered = _renumber(labels, instances, _rng(seed, _STREAM_RENUMBER))
+    return PerceptionResult(depth, labels, renumbered, result.depth_kind, f"noisy:{name}")
+
+
+def _renumber(
+    labels: NDArray, instances: Mapping[int, Instance], rng: np.random.Generator
+) -> tuple[NDArray, tuple[Instance, ...]]:
+    """The instances renumbered ``1..n`` in a random order, as a segmenter numbers them.
+
+    Parameters
+    ----------
+    labels : ndarray of int, shape (H, W)
+        Instance id of each pixel (0: none); every nonzero id is a key of ``instances``.
+    instances : mapping of int to Instance
+        The kept instances by their current id (n of them; some may hold no pixel).
+    rng : numpy.random.Generator
+        The renumbering stream: the instance of the k-th smallest current id gets the id
+        ``1 + permutation[k]``.
+
+    Returns
+    -------
+    labels : ndarray, shape (H, W), int32
+        The new id of each pixel (0 stays 0).
+    instances : tuple of Instance
+        The instances with their new ids, sorted by new id.
+    """
+    old = sorted(instances)
+    lut = np.zeros(max([0, *old, int(labels.max(initial=0))]) + 1, dtype=np.int32)
+    new_ids = rng.permutation(len(old)) + 1
+    lut[old] = new_ids
+    out = {
+        int(n): dataclasses.replace(instances[k], instance_id=int(n))
+        for k, n in zip(old, new_ids, strict=True)
+    }
+    return lut[labels].astype(np.int32), tuple(out[n] for n in sorted(out))
 
 
 def noisy_perception(

@@ -62,6 +62,10 @@ def path_terms(
         raise ValueError(
             f"reflectance shape {gamma.shape} does not match reflector_xyz shape {refl.shape}"
         )
+    if not (np.all(np.isfinite(ue)) and np.all(np.isfinite(refl)) and np.all(np.isfinite(gamma))):
+        raise ValueError("ue_xyz, reflector_xyz and reflectance must be finite")
+    if np.any(gamma < 0):
+        raise ValueError("reflectance must be >= 0 (linear power reflectance)")
     d_ue = np.linalg.norm(ue, axis=-1)
     if np.any(d_ue <= 0):
         raise ValueError("the UE must not be at the BS (|ue_xyz| = 0)")

@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike
 
 from meshtwin import _rt
 from meshtwin.beams.codebook import Codebook
+from meshtwin.constants import ELEMENT_SPACING_WAVELENGTHS, NUM_ANTENNAS, WAVELENGTH_M
 from meshtwin.geometry import point_in_mesh
 from meshtwin.propagation.base import SimulationResult, profile_from_paths
 from meshtwin.propagation.wideband import wideband_channel
@@ -35,6 +36,14 @@ __all__ = [
 
 #: How the mesh mode adds paths up in a beam (:attr:`MeshSimConfig.combining`).
 COMBINING_MODES = ("coherent", "incoherent")
+
+
+#: The BS array's far-field (Fraunhofer) distance 2 D^2 / lambda [m], D its aperture: nearer,
+#: the arrivals are not plane waves and the traced powers mean nothing (0.56 m for 16 elements
+#: at half a wavelength, 60 GHz).
+MIN_UE_BS_DISTANCE_M: float = float(
+    2.0 * ((NUM_ANTENNAS - 1) * ELEMENT_SPACING_WAVELENGTHS * WAVELENGTH_M) ** 2 / WAVELENGTH_M
+)
 
 
 class UEInsideMeshError(ValueError):
@@ -176,8 +185,33 @@ class MeshSimulator:
         )
 
     def check_ue(self, ue_position_m: ArrayLike) -> None:
-        """Raise :class:`UEInsideMeshError` if the UE antenna is inside a closed mesh."""
+        """Refuse a UE antenna the mesh mode cannot trace from, as the point mode does.
+
+        Raises
+        ------
+        ValueError
+            The position is not 3 finite coordinates, lies on or below the ground (z <= 0;
+            the world frame's origin is on the ground below the BS), or nearer to the BS
+            array than its far-field (Fraunhofer) distance :data:`MIN_UE_BS_DISTANCE_M`, where
+            plane-wave arrivals do not hold.
+        UEInsideMeshError
+            The UE antenna is inside a closed mesh.
+        """
         p = np.asarray(ue_position_m, dtype=np.float64)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise ValueError(
+                f"UE position: expected 3 finite ENU coordinates [m], got {p.tolist()}"
+            )
+        if p[2] <= 0.0:
+            raise ValueError(
+                f"the UE antenna at {np.round(p, 2).tolist()} m is on or below the ground (z <= 0)"
+            )
+        gap = float(np.linalg.norm(p - np.asarray(self.twin.bs.position_m, dtype=np.float64)))
+        if gap < MIN_UE_BS_DISTANCE_M:
+            raise ValueError(
+                f"the UE antenna is {gap:.3f} m from the BS array, nearer than its far-field "
+                f"distance {MIN_UE_BS_DISTANCE_M:.2f} m: the mesh mode traces plane waves"
+            )
         for o in self.objects:
             lo, hi = o.bounds_m
             if np.all(p >= lo) and np.all(p <= hi) and point_in_mesh(p, o.vertices_m, o.faces):

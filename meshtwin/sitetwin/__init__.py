@@ -2,13 +2,16 @@
 
 The camera is fixed at the BS and sees the same static scene in every frame; built from one
 frame, the twin's facades have holes behind passing vehicles, trees and poles. The site twin fuses
-the static part of frames 0..k-1 (:mod:`~meshtwin.sitetwin.fusion`), meshes it once
+the static part of frames 0..k-1 (:mod:`~meshtwin.sitetwin.fusion`; each frame's instances are
+first associated across the frames by mask overlap and range, :mod:`~meshtwin.sitetwin.associate`,
+since a segmenter numbers every image anew), meshes it once
 (:mod:`~meshtwin.sitetwin.site_twin`), and each later frame adds only its vehicles, persons and
 UE (:mod:`~meshtwin.sitetwin.combine`). Frames are chosen without look-ahead
 (:mod:`~meshtwin.sitetwin.frames`). :class:`~meshtwin.sitetwin.scene.SiteScene` keeps one ray
 tracing scene of the static part and edits each frame's dynamic objects into it.
 """
 
+from meshtwin.sitetwin.associate import AssociationError, associate_frames
 from meshtwin.sitetwin.combine import (
     LookAheadError,
     build_and_save_with_site,
@@ -36,12 +39,14 @@ from meshtwin.sitetwin.site_twin import (
 __all__ = [
     "DYNAMIC_CLASSES",
     "SITE_TWIN_FORMAT",
+    "AssociationError",
     "FusionError",
     "LookAheadError",
     "SiteMismatchError",
     "SiteScene",
     "SiteTwin",
     "StaticFrame",
+    "associate_frames",
     "build_and_save_with_site",
     "build_site_twin",
     "check_same_site",

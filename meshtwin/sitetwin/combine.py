@@ -274,7 +274,7 @@ def twin_for_sample_with_site(
     perceived: PerceptionResult | None = None,
 ) -> DigitalTwin:
     """:func:`twin_with_site` for one dataset row (oracle or noisy perception of its sidecars, as
-    :func:`meshtwin.workflows.twin_for_sample`, or ``perceived``: the row's perception already
+    :func:`meshtwin.sample_twin.twin_for_sample`, or ``perceived``: the row's perception already
     run); warnings are recorded in ``twin.info`` only.
 
     Raises :class:`LookAheadError` if the site twin holds this row's sample or later ones.

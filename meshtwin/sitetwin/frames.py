@@ -15,7 +15,7 @@ __all__ = ["perceive_rows", "rows_before", "site_twin_for_dataset"]
 def perceive_rows(
     ds, rows, perception: str = "oracle", noise: str = "mild", seed: int = 0, models=None
 ):
-    """Perception of dataset rows, as :func:`meshtwin.workflows.twin_for_sample` runs it.
+    """Perception of dataset rows, as :func:`meshtwin.sample_twin.twin_for_sample` runs it.
 
     Parameters
     ----------
@@ -24,8 +24,9 @@ def perceive_rows(
     rows : sequence of int
         0-based rows.
     perception : {"oracle", "noisy", "onnx"}
-        ``oracle``/``noisy`` read the ground-truth sidecars (the noisy seed is ``seed`` plus the
-        row's sample index); ``onnx`` runs ``models`` on the rows' images.
+        ``oracle``/``noisy`` read the ground-truth sidecars (the noisy seed of each frame is
+        :func:`meshtwin.sample_twin.frame_seed` of ``seed`` and its sample index); ``onnx``
+        runs ``models`` on the rows' images.
     noise : str
         Preset of the noisy backend.
     seed : int

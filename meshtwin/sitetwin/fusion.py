@@ -14,12 +14,16 @@ plus the instance's score); the frames are stacked and, per pixel:
 3. the fused **range** is the ``quantile`` (default 0.8: a far quantile, robust to occluders that
    perception did not mask) of the finite ranges of the observations of the fused class; NaN for
    sky;
-4. the fused **instance** is, with ``instances="vote"``, the most frequent instance id among the
-   observations of the fused class (for backends whose ids are stable across frames: the
-   ``oracle`` and ``noisy`` backends use the ground truth's ids), and with
-   ``instances="components"`` the connected components of each object class of the fused class
-   image (for backends that number instances per frame, such as ``onnx``); ``"auto"`` picks by
-   the frames' backends.
+4. the fused **instance** is, with ``instances="associate"`` (the default, for every backend),
+   the most frequent **track** among the observations of the fused class: each frame's own
+   instance ids (a segmenter numbers every image anew) are first associated across the frames
+   by mask overlap and range agreement (:func:`meshtwin.sitetwin.associate.associate_frames`),
+   so no backend's ids are trusted to name the same object twice; an id that spans several
+   fused classes is split, one id per class. With ``instances="vote"`` the given ids are voted
+   as they are (for stacks whose ids already name one object in every frame, e.g. associated
+   ones), and with ``instances="components"`` the fused instances are the connected components
+   of each object class of the fused class image. The fused ids are ``1..n`` in the order of
+   their first pixel (row-major).
 
 Pixels that no frame saw static (a vehicle stood there in every frame) stay **unknown**:
 ``support == 0``, class 0, range NaN, instance 0. Ground pixels (class 1) have instance 0 but
@@ -37,9 +41,11 @@ from numpy.typing import NDArray
 
 from meshtwin.classes import CLASS_IDS, CLASSES, VEHICLE_CLASSES
 from meshtwin.perception.base import Instance, PerceptionResult, boxes_from_masks
+from meshtwin.sitetwin.associate import associate_frames
 
 __all__ = [
     "DYNAMIC_CLASSES",
+    "INSTANCE_MODES",
     "FusionError",
     "StaticFrame",
     "frame_images",
@@ -54,8 +60,8 @@ _DYNAMIC_IDS = np.array(sorted(CLASS_IDS[c] for c in DYNAMIC_CLASSES))
 _VEHICLE_IDS = np.array(sorted(CLASS_IDS[c] for c in VEHICLE_CLASSES))
 _GROUND, _NONE = CLASS_IDS["ground"], CLASS_IDS["none"]
 
-#: Backends whose instance ids name the same object in every frame (ground-truth ids).
-STABLE_ID_BACKENDS = ("oracle", "noisy")
+#: How :func:`fuse_images` fuses instance ids (see the module docstring).
+INSTANCE_MODES = ("associate", "vote", "components")
 
 
 class FusionError(ValueError):
@@ -85,7 +91,8 @@ class StaticFrame:
     quantile : float
         Range quantile used.
     instances : str
-        ``"vote"`` or ``"components"`` (how instance ids were fused).
+        ``"associate"``, ``"vote"`` or ``"components"`` (how instance ids were fused; site twins
+        saved before association was added say ``"vote"``).
     """
 
     range_m: NDArray
@@ -205,7 +212,7 @@ def fuse_frames(
     camera=None,
     *,
     quantile: float = 0.8,
-    instances: str = "auto",
+    instances: str = "associate",
     parked_share: float = 0.9,
     min_parked_frames: int = 3,
     parked_rel_spread: float = 0.1,
@@ -219,8 +226,9 @@ def fuse_frames(
     camera : meshtwin.camera.Camera, optional
         Needed only when a frame holds z-depth.
     quantile, instances, parked_share, min_parked_frames, parked_rel_spread
-        See :func:`fuse_images`; ``instances="auto"`` means ``"vote"`` when every frame comes
-        from a backend with stable ids (:data:`STABLE_ID_BACKENDS`), else ``"components"``.
+        See :func:`fuse_images`. The frames' instance ids are taken as each frame's own, whatever
+        the backend: with ``instances="associate"`` they are associated across frames from the
+        masks and ranges only.
 
     Returns
     -------
@@ -242,9 +250,6 @@ def fuse_frames(
             f"frames of different sizes: frame 0 is {first[1]}x{first[0]} px, frame {k} is "
             f"{other[1]}x{other[0]} px (one camera, one image size)"
         )
-    if instances == "auto":
-        stable = all(p.backend.split(":")[0] in STABLE_ID_BACKENDS for p in perceptions)
-        instances = "vote" if stable else "components"
     stacks = [
         np.stack(a) for a in zip(*(frame_images(p, camera) for p in perceptions), strict=True)
     ]
@@ -280,7 +285,7 @@ def fuse_images(
     score: NDArray | None = None,
     *,
     quantile: float = 0.8,
-    instances: str = "vote",
+    instances: str = "associate",
     parked_share: float = 0.9,
     min_parked_frames: int = 3,
     parked_rel_spread: float = 0.1,
@@ -294,13 +299,14 @@ def fuse_images(
     class_id : ndarray of int, shape (k, H, W)
         Class ids (:data:`meshtwin.classes.CLASSES`); 0 none/sky, 1 ground.
     instance_id : ndarray of int, shape (k, H, W)
-        Instance ids; 0 for ground and sky.
+        Instance ids, each frame's own (0 for ground and sky); with ``instances="vote"`` an id
+        must name the same object in every frame.
     score : ndarray, shape (k, H, W), optional
         Perception score of each pixel's instance (default 1).
     quantile : float
         Range quantile in [0, 1] over the observations of the fused class (0.8: far).
-    instances : {"vote", "components"}
-        How instance ids are fused.
+    instances : {"associate", "vote", "components"}
+        How instance ids are fused (module docstring, rule 4).
     parked_share : float
         Share of the k frames in (0, 1] a vehicle must hold a pixel for it to count as parked.
     min_parked_frames : int
@@ -317,8 +323,10 @@ def fuse_images(
     rng, cls, inst, sc = _check_stacks(range_m, class_id, instance_id, score)
     if not 0.0 <= float(quantile) <= 1.0:
         raise FusionError(f"quantile must lie in [0, 1], got {quantile}")
-    if instances not in ("vote", "components"):
-        raise FusionError(f"instances must be 'vote' or 'components', got {instances!r}")
+    if instances not in INSTANCE_MODES:
+        raise FusionError(
+            f"instances must be one of {', '.join(map(repr, INSTANCE_MODES))}, got {instances!r}"
+        )
     if not 0.0 < float(parked_share) <= 1.0:
         raise FusionError(f"parked_share must lie in (0, 1], got {parked_share}")
     k = rng.shape[0]
@@ -341,12 +349,14 @@ def fuse_images(
     fused_rng = np.where(fused_cls == _NONE, np.nan, fused_rng).astype(np.float32)
     is_object = (fused_cls != _NONE) & (fused_cls != _GROUND) & np.isfinite(fused_rng)
     fused_cls = np.where((fused_cls != _NONE) & ~np.isfinite(fused_rng), _NONE, fused_cls)
-    if instances == "vote":
+    if instances == "components":
+        fused_inst = _components(fused_cls, is_object)
+    else:
+        if instances == "associate":
+            inst = associate_frames(rng, inst)
         fused_inst = _vote(np.where(chosen & (inst > 0), inst, -1))
         fused_inst = np.where(is_object & (fused_inst > 0), fused_inst, 0)
-        fused_inst = _split_by_class(fused_inst, fused_cls)
-    else:
-        fused_inst = _components(fused_cls, is_object)
+        fused_inst = _compact(_split_by_class(fused_inst, fused_cls))
     return StaticFrame(
         range_m=fused_rng,
         class_id=fused_cls.astype(np.uint8),
@@ -438,6 +448,17 @@ def _split_by_class(inst: NDArray, cls: NDArray) -> NDArray:
                 out[on & (ids == k) & (c == pairs[r, 1])] = nxt
                 nxt += 1
     return out.reshape(inst.shape)
+
+
+def _compact(inst: NDArray) -> NDArray:
+    """The nonzero ids of an id image (H, W) renumbered ``1..n`` in the order of their first
+    pixel (row-major); 0 stays 0."""
+    ids, first = np.unique(inst.ravel(), return_index=True)
+    keep = ids > 0
+    ids = ids[keep][np.argsort(first[keep], kind="stable")]
+    lut = np.zeros(int(inst.max(initial=0)) + 1, dtype=np.int32)
+    lut[ids] = np.arange(1, ids.size + 1, dtype=np.int32)
+    return lut[inst]
 
 
 def _components(cls: NDArray, is_object: NDArray) -> NDArray:

@@ -23,8 +23,10 @@ static class, the instance takes that class (:func:`vote_static_classes`): the f
 outvoted.
 
 The recalled object's geometry is the frame's own depth on those pixels, so the twin is still
-built from the frame's depth; only the masks and classes come from the past. Only earlier frames
-are used (no look-ahead); with none, the frame is returned unchanged (cold start).
+built from the frame's depth; only the masks and classes come from the past. Earlier frames meet
+the frame by their pixels only: each frame's instance ids are its own (a segmenter, and the
+``noisy`` backend, number every image anew) and are never compared across frames. Only earlier
+frames are used (no look-ahead); with none, the frame is returned unchanged (cold start).
 """
 
 from __future__ import annotations

@@ -186,7 +186,7 @@ def build_site_twin(
     *,
     frame_indices: list[int] | None = None,
     quantile: float = 0.8,
-    instances: str = "auto",
+    instances: str = "associate",
     meshing: MeshingConfig | None = None,
     source: dict | None = None,
 ) -> SiteTwin:

@@ -11,6 +11,11 @@ another dataset's CSV (a scenario folder holds exactly one).
 
 A folder written before fingerprints existed (``site.json`` but no ``fingerprint.json``) is
 accepted, as before, and gets the fingerprint of the run that resumes it.
+
+Keys added to the scenario schema later (:data:`ADDED_KEYS`: the vehicle sizes, the street
+angle, the UE antenna's mount) are recorded only where they differ from the value that
+reproduces the generator before them: a folder generated before them still resumes under the
+same settings, and one generated under other settings of them is refused like any other.
 """
 
 from __future__ import annotations
@@ -36,6 +41,15 @@ _IGNORED = ("description", "source")
 #: At most this many differing settings are named in the error.
 _MAX_NAMED = 4
 
+#: Scenario keys added after fingerprints existed, (section, key) -> the value (as JSON) that
+#: reproduces the earlier generator bit for bit; at that value the key is left out.
+ADDED_KEYS: dict[tuple[str, str], Any] = {
+    ("traffic", "vehicle_sizes"): "fixed",
+    ("world", "street_angle_deg"): 90.0,
+    ("ue", "antenna_above_roof_m"): None,
+    ("ue", "antenna_offset_m"): [0.0, 0.0],
+}
+
 
 def fingerprint(scenario: Scenario) -> dict[str, Any]:
     """The settings of ``scenario`` that shape its samples, as plain JSON values.
@@ -43,10 +57,15 @@ def fingerprint(scenario: Scenario) -> dict[str, Any]:
     Returns
     -------
     dict
-        ``dataclasses.asdict(scenario)`` without ``description`` and ``source``, tuples as lists.
+        ``dataclasses.asdict(scenario)`` without ``description`` and ``source``, tuples as lists,
+        and without the :data:`ADDED_KEYS` at their earlier generator's values.
     """
     d = {k: v for k, v in dataclasses.asdict(scenario).items() if k not in _IGNORED}
-    return json.loads(json.dumps(d, sort_keys=True, default=str))
+    d = json.loads(json.dumps(d, sort_keys=True, default=str))
+    for (section, key), legacy in ADDED_KEYS.items():
+        if key in d.get(section, {}) and d[section][key] == legacy:
+            del d[section][key]
+    return d
 
 
 def differences(recorded: Any, current: Any, key: str = "") -> list[tuple[str, Any, Any]]:

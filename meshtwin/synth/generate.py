@@ -37,14 +37,20 @@ from meshtwin.synth import fingerprint
 from meshtwin.synth.measurement import KT_MW_PER_HZ, measure_beam_powers, wideband_channel
 from meshtwin.synth.render import RenderOutput, SurfaceTable, render_sample
 from meshtwin.synth.scenario import Scenario
-from meshtwin.synth.traffic import dynamic_pool, pass_plans, placed_objects, placements
+from meshtwin.synth.site_file import site_for
+from meshtwin.synth.traffic import (
+    dynamic_pool,
+    pass_plans,
+    placed_objects,
+    placements,
+    ue_antennas,
+)
 from meshtwin.synth.world import StaticWorld, build_static_world, site_to_world
 
 __all__ = [
     "KT_MW_PER_HZ",
     "SampleResult",
     "generate_scenario",
-    "line_of_sight_report",
     "measure_beam_powers",
     "simulate_sample",
     "site_for",
@@ -71,9 +77,10 @@ class SampleResult:
     noiseless_powers_mw : ndarray, shape (num_beams,)
         |w_k^H sqrt(P_tx) g h|^2 [mW] without thermal noise.
     ue_position_m : ndarray, shape (3,)
-        True UE antenna position, ENU [m].
+        True UE antenna position, ENU [m] (the ray tracing's transmitter).
     ue_latlon_deg : ndarray, shape (2,)
-        Noisy (DGPS-like) UE GPS fix [deg].
+        Noisy (DGPS-like) UE GPS fix [deg]: the GPS antenna's position (:attr:`ue_gps_antenna_m`)
+        plus the noise.
     paths : _rt.TracedPaths
         True propagation paths (object indices refer to :attr:`scene_objects`).
     objects : list of dict
@@ -82,6 +89,8 @@ class SampleResult:
         True when no line-of-sight path reaches the BS.
     timings_s : dict
         Seconds spent in ``ray_tracing`` and ``render``.
+    ue_gps_antenna_m : ndarray, shape (3,)
+        True position of the UE's GPS antenna (the centre of its car's roof), ENU [m].
     """
 
     index: int
@@ -96,27 +105,7 @@ class SampleResult:
     objects: list
     los_blocked: bool
     timings_s: dict
-
-
-def site_for(scenario: Scenario) -> Site:
-    """The site calibration of a scenario (what the DeepSense folder's ``site.json`` holds)."""
-    bs = scenario.bs
-    return Site(
-        name=scenario.name,
-        bs_latitude_deg=bs.latitude_deg,
-        bs_longitude_deg=bs.longitude_deg,
-        bs_height_m=bs.height_m,
-        bs_heading_deg=bs.heading_deg,
-        image_width_px=scenario.image.width_px,
-        image_height_px=scenario.image.height_px,
-        hfov_deg=bs.camera_hfov_deg,
-        camera_tilt_deg=bs.camera_tilt_deg,
-        camera_roll_deg=bs.camera_roll_deg,
-        camera_offset_bs_m=bs.camera_offset_m,
-        ue_antenna_height_m=scenario.ue.antenna_height_m,
-        ue_gps_sigma_m=scenario.ue.gps_noise_m,
-        l2_model=scenario.radio.codebook,
-    )
+    ue_gps_antenna_m: NDArray | None = None
 
 
 @dataclasses.dataclass
@@ -136,6 +125,9 @@ class _Context:
 
 
 _CONTEXTS: dict[str, _Context] = {}
+
+#: A compass bearing b is the angle 90 - b counter-clockwise from east [deg].
+RIGHT_ANGLE_DEG = 90.0
 
 
 def _context_key(scenario: Scenario) -> str:
@@ -181,7 +173,7 @@ def _context(scenario: Scenario) -> _Context:
     parked = placed_objects(
         pool,
         tuple(_parked(p.name) for p in pool),
-        world.heading_deg,
+        world.street_heading_deg,
         first,
     )
     objects = list(world.objects) + parked
@@ -190,7 +182,7 @@ def _context(scenario: Scenario) -> _Context:
     )
     offsets = {}
     for p in pool:
-        v = site_to_world(p.vertices_site_m, world.heading_deg)
+        v = site_to_world(p.vertices_site_m, world.street_heading_deg)
         offsets[p.name] = (v.min(axis=0) + v.max(axis=0)) / 2
     rng = np.random.default_rng(np.random.SeedSequence([scenario.seed, 3]))
     phase = rng.normal(0.0, np.radians(scenario.radio.phase_error_deg), site.num_antennas)
@@ -217,7 +209,12 @@ def _parked(name: str):
 
 
 def _object_list(ctx: _Context, active, render: RenderOutput) -> list[dict]:
+    """The sample's objects by instance: class, parts with their ENU bounds, base centre, yaw
+    of the mesh frame (dynamic objects), and a vehicle's true ``size_m`` (length, width,
+    height) [m]."""
     statics = list(ctx.world.objects)
+    sizes = dict(ctx.world.vehicle_sizes_m)
+    sizes.update({p.name: p.shape.size_m for p in ctx.pool if p.shape is not None})
     everything = statics + active
     counts = np.bincount(render.instance_id.ravel(), minlength=1)
     by_instance: dict[int, dict] = {}
@@ -238,11 +235,14 @@ def _object_list(ctx: _Context, active, render: RenderOutput) -> list[dict]:
         entry["parts"].append(
             {"name": o.name, "material": o.material, "bounds_m": [lo.tolist(), hi.tolist()]}
         )
+        if o.name in sizes:
+            entry["size_m"] = [float(v) for v in sizes[o.name]]
     for entry in by_instance.values():
         lo = np.min([p["bounds_m"][0] for p in entry["parts"]], axis=0)
         hi = np.max([p["bounds_m"][1] for p in entry["parts"]], axis=0)
         entry["base_centre_m"] = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]]
-        entry["yaw_deg"] = float(90.0 - ctx.world.heading_deg) if entry["dynamic"] else 0.0
+        yaw = float(RIGHT_ANGLE_DEG - ctx.world.street_heading_deg)  # of the mesh frame's x axis
+        entry["yaw_deg"] = yaw if entry["dynamic"] else 0.0
     return sorted(by_instance.values(), key=lambda e: e["instance_id"])
 
 
@@ -257,9 +257,8 @@ def simulate_sample(scenario: Scenario, index: int) -> SampleResult:
         ctx.rts,
         {pl.name: pl.base_centre_m + ctx.bbox_offsets_m[pl.name] for pl in place},
     )
-    active = placed_objects(ctx.pool, place, ctx.world.heading_deg, ctx.first_pool_instance)
-    ue_ground = next(pl.base_centre_m for pl in place if pl.name == "ue")
-    ue_pos = ue_ground + [0.0, 0.0, scenario.ue.antenna_height_m]
+    active = placed_objects(ctx.pool, place, ctx.world.street_heading_deg, ctx.first_pool_instance)
+    ue_pos, gps_antenna = ue_antennas(scenario, ctx.world, ctx.pool, plan, place)
     site = ctx.site
     radio = scenario.radio
     config = _rt.TraceConfig(
@@ -299,7 +298,7 @@ def simulate_sample(scenario: Scenario, index: int) -> SampleResult:
         radio.snapshots,
         rng,
     )
-    gps = ue_pos[:2] + rng.normal(0.0, scenario.ue.gps_noise_m, 2)
+    gps = gps_antenna[:2] + rng.normal(0.0, scenario.ue.gps_noise_m, 2)
     lat, lon, _ = enu_to_latlon(gps, scenario.bs.latitude_deg, scenario.bs.longitude_deg)
     return SampleResult(
         index=int(index),
@@ -314,6 +313,7 @@ def simulate_sample(scenario: Scenario, index: int) -> SampleResult:
         objects=_object_list(ctx, active, render),
         los_blocked=not bool(np.any(paths.is_los)),
         timings_s={"ray_tracing": t1 - t0, "render": t2 - t1},
+        ue_gps_antenna_m=gps_antenna,
     )
 
 
@@ -354,6 +354,7 @@ def sidecars(result: SampleResult, scenario: Scenario) -> dict:
             "seq_index": result.seq_index,
             "time_s": result.time_s,
             "ue_position_m": result.ue_position_m.tolist(),
+            "ue_gps_antenna_m": result.ue_gps_antenna_m.tolist(),
             "los_blocked": result.los_blocked,
             "noiseless_powers_mw": result.noiseless_powers_mw.tolist(),
             "num_paths": int(p.num_paths),
@@ -562,39 +563,3 @@ def pass_plans_cached(scenario: Scenario):
     """The passes of a scenario (without building a ray-tracing scene)."""
     world = build_static_world(scenario)
     return pass_plans(scenario, world, dynamic_pool(scenario))
-
-
-def line_of_sight_report(scenario: Scenario) -> dict:
-    """Share of samples whose BS -> UE line of sight is blocked, by geometry alone.
-
-    One ray per sample from the BS array centre to the UE antenna, cast against the true meshes
-    (seconds per scenario); with refraction off, a blocked ray means no line-of-sight path.
-
-    Returns
-    -------
-    dict
-        ``{"samples": n, "blocked_share": x, "blocked_by_class": {class: count}}``.
-    """
-    ctx = _context(scenario)
-    bs = ctx.site.bs.position_m
-    names = {o.name: o.class_name for o in ctx.world.objects}
-    names.update({p.name: p.class_name for p in ctx.pool})
-    blocked_by: dict[str, int] = {}
-    for i in range(scenario.num_samples):
-        place, _ = placements(scenario, ctx.world, ctx.pool, ctx.plans, i)
-        _rt.move_objects(
-            ctx.rts, {pl.name: pl.base_centre_m + ctx.bbox_offsets_m[pl.name] for pl in place}
-        )
-        ue = next(pl.base_centre_m for pl in place if pl.name == "ue")
-        d = ue + [0.0, 0.0, scenario.ue.antenna_height_m] - bs
-        length = float(np.linalg.norm(d))
-        dist, idx, _ = _rt.ray_cast(ctx.rts, bs, (d / length)[None])
-        if dist[0] < length - 0.05 and ctx.rts.names[idx[0]] != "ue":
-            cls = names[ctx.rts.names[idx[0]]]
-            blocked_by[cls] = blocked_by.get(cls, 0) + 1
-    n_blocked = sum(blocked_by.values())
-    return {
-        "samples": scenario.num_samples,
-        "blocked_share": n_blocked / scenario.num_samples,
-        "blocked_by_class": dict(sorted(blocked_by.items())),
-    }

@@ -5,8 +5,9 @@ an unknown key, a wrong type or a value out of range raises :class:`ScenarioErro
 the dotted key and what was expected. Missing keys take the defaults of the dataclasses below.
 
 Frames: the scenario's *site frame* is the BS frame projected on the ground: x = boresight
-(horizontal), y = left, z = up, origin on the ground below the BS. Streets run along y, across
-the camera's view; lanes are given by their distance along the boresight.
+(horizontal), y = left, z = up, origin on the ground below the BS. A procedural street runs
+across the camera's view at ``world.street_angle_deg`` to the boresight (90: along y); lanes are
+given by their distance from the BS across the street (along the boresight at 90 deg).
 """
 
 from __future__ import annotations
@@ -27,6 +28,12 @@ from meshtwin.constants import (
     L2_CODEBOOK_MODELS,
 )
 from meshtwin.materials import MATERIALS
+from meshtwin.synth.vehicles import (
+    CAR_CABIN_LENGTH_SHARE,
+    CAR_TUMBLEHOME_M,
+    SIZE_RANGES_M,
+    VEHICLE_SIZE_MODES,
+)
 
 __all__ = [
     "BSSpec",
@@ -48,6 +55,26 @@ class ScenarioError(ValueError):
 
 
 Range = tuple[float, float]
+
+#: ``world.street_angle_deg`` of a street perpendicular to the boresight [deg] (the default,
+#: the first releases' only layout).
+STREET_ANGLE_PERPENDICULAR_DEG = 90.0
+#: Allowed ``world.street_angle_deg`` [deg]: beyond 45 deg from perpendicular the street runs
+#: nearly along the boresight and leaves the view as a line instead of crossing it.
+STREET_ANGLE_RANGE_DEG = (45.0, 135.0)
+#: The UE's azimuths measured from the street's normal must stay within +-this [deg] (the
+#: ``ue.azimuth_range_deg`` bound): at 85 deg a pass is already 11 times the lane's distance long.
+MAX_AZIMUTH_FROM_NORMAL_DEG = 85.0
+#: Allowed ``ue.antenna_above_roof_m`` [m]: from an antenna on its magnetic base (0.02 m) to a
+#: mast (0.5 m).
+ANTENNA_ABOVE_ROOF_RANGE_M = (0.02, 0.5)
+#: Largest ``ue.antenna_offset_m`` (along, across) [m]: half the smallest drawn car roof's length
+#: and width (:mod:`meshtwin.synth.vehicles`: the shortest car's shortest cabin; the narrowest
+#: car less the widest tumblehome), so that every mounting point is on the roof.
+MAX_ANTENNA_OFFSET_M = (
+    math.floor(SIZE_RANGES_M["car"][0][0] * CAR_CABIN_LENGTH_SHARE[0] / 2 * 100) / 100,
+    math.floor((SIZE_RANGES_M["car"][1][0] - 2 * CAR_TUMBLEHOME_M[1]) / 2 * 100) / 100,
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -90,11 +117,18 @@ class ImageSpec:
 class ProceduralWorld:
     """A street across the view with buildings, trees, poles, signs and parked cars.
 
-    Distances are along the boresight (site x) unless said otherwise; counts are per street side
-    where it matters.
+    Distances are across the street, from the BS (along the boresight when the street is
+    perpendicular to it) unless said otherwise; counts are per street side where it matters.
+    ``street_angle_deg`` is the angle alpha between the street axis and the boresight [deg]:
+    the street's direction to the left of the view is (cos alpha, sin alpha) in the site frame.
+    90 (the first releases) puts the street along site y; another value turns the whole layout
+    (street, buildings, trees, poles, parked cars, the traffic's lanes) about the BS's ground
+    point by alpha - 90 (counter-clockwise seen from above): below 90 the street's left end lies
+    farther along the boresight than its right end, above 90 nearer.
     """
 
     kind: Literal["procedural"] = "procedural"
+    street_angle_deg: float = STREET_ANGLE_PERPENDICULAR_DEG
     street_length_m: float = 160.0
     near_curb_m: float = 6.0
     lane_width_m: float = 3.5
@@ -124,6 +158,7 @@ class ProceduralWorld:
             _in(getattr(self, name), 0, 200, f"{path}.{name}")
         for name in ("glass_facade_share", "sign_share"):
             _in(getattr(self, name), 0.0, 1.0, f"{path}.{name}")
+        _in(self.street_angle_deg, *STREET_ANGLE_RANGE_DEG, f"{path}.street_angle_deg")
         for f in dataclasses.fields(self):
             if f.type in ("Range", Range):
                 lo, hi = getattr(self, f.name)
@@ -187,7 +222,10 @@ class TrafficSpec:
 
     ``escort_share`` is the probability that a vehicle drives alongside the UE (starting within
     10 m of it at nearly its speed) instead of anywhere on the street, which is what makes long
-    blockages happen.
+    blockages happen. ``vehicle_sizes`` applies to every vehicle of the scenario (the traffic,
+    the UE's car, the parked cars): ``"fixed"``, one box per kind (the first releases), or
+    ``"drawn"``, each vehicle's own dimensions from the class distributions of
+    :mod:`meshtwin.synth.vehicles`.
     """
 
     vehicles_per_pass: tuple[int, int] = (1, 4)
@@ -197,9 +235,15 @@ class TrafficSpec:
     speed_mps: Range = (4.0, 14.0)
     pedestrians_per_pass: tuple[int, int] = (0, 3)
     escort_share: float = 0.3
+    vehicle_sizes: str = "fixed"
 
     def check(self, path: str) -> None:
         _in(self.escort_share, 0.0, 1.0, f"{path}.escort_share")
+        if self.vehicle_sizes not in VEHICLE_SIZE_MODES:
+            raise ScenarioError(
+                f"{path}.vehicle_sizes: expected one of {list(VEHICLE_SIZE_MODES)}, "
+                f"got {self.vehicle_sizes!r}"
+            )
         lo, hi = self.vehicles_per_pass
         if not 0 <= lo <= hi <= 12:
             raise ScenarioError(f"{path}.vehicles_per_pass: expected 0 <= min <= max <= 12")
@@ -226,6 +270,18 @@ class UESpec:
     Each pass covers the UE azimuths (BS frame, counter-clockwise, + is left in the image)
     ``azimuth_range_deg`` = [right end, left end] [deg], or -``max_azimuth_deg`` ..
     +``max_azimuth_deg`` when no range is given.
+
+    The antenna: without ``antenna_above_roof_m`` it stands ``antenna_height_m`` above the
+    ground (the first releases); with it, that far above the UE car's roof, so it follows the
+    car's drawn height, and ``antenna_height_m`` is only the nominal height written to the site
+    file (what a twin assumes). ``antenna_offset_m`` = [along, across] [m]: per pass, the
+    antenna's mounting point is drawn uniformly within +-along (the car's long axis) and
+    +-across of the roof's centre; the GPS antenna stays at the roof's centre, and the GPS fix
+    is its position plus the noise.
+
+    The GPS: each fix errs by ``gps_noise_m`` per axis (the truth, which the twin never sees);
+    the site file states the receiver class's specification,
+    :data:`~meshtwin.constants.GPS_RECEIVER_SIGMA_M` of ``gps_receiver``.
     """
 
     lanes: tuple[int, ...] = (0, 1, 2, 3)
@@ -235,6 +291,9 @@ class UESpec:
     azimuth_range_deg: Range | None = None
     antenna_height_m: float = 1.6
     gps_noise_m: float = 0.1
+    gps_receiver: Literal["consumer", "dgps"] = "consumer"
+    antenna_above_roof_m: float | None = None
+    antenna_offset_m: tuple[float, float] = (0.0, 0.0)
 
     def check(self, path: str) -> None:
         if not self.lanes or min(self.lanes) < 0:
@@ -251,6 +310,15 @@ class UESpec:
                 )
         _in(self.antenna_height_m, 0.5, 5.0, f"{path}.antenna_height_m")
         _in(self.gps_noise_m, 0.0, 20.0, f"{path}.gps_noise_m")
+        if self.antenna_above_roof_m is not None:
+            _in(
+                self.antenna_above_roof_m,
+                *ANTENNA_ABOVE_ROOF_RANGE_M,
+                f"{path}.antenna_above_roof_m",
+            )
+        along, across = self.antenna_offset_m
+        _in(along, 0.0, MAX_ANTENNA_OFFSET_M[0], f"{path}.antenna_offset_m[0] (along, m)")
+        _in(across, 0.0, MAX_ANTENNA_OFFSET_M[1], f"{path}.antenna_offset_m[1] (across, m)")
 
     @property
     def azimuth_span_deg(self) -> tuple[float, float]:
@@ -333,6 +401,17 @@ class Scenario:
                     f"{path}.ue.lanes: lane {bad[0]} does not exist "
                     f"(world.num_lanes = {self.world.num_lanes})"
                 )
+            # the pass's azimuths, measured from the street's normal, must stay in front of it
+            turn = self.world.street_angle_deg - STREET_ANGLE_PERPENDICULAR_DEG
+            lo, hi = (a - turn for a in self.ue.azimuth_span_deg)
+            if not -MAX_AZIMUTH_FROM_NORMAL_DEG <= lo < hi <= MAX_AZIMUTH_FROM_NORMAL_DEG:
+                raise ScenarioError(
+                    f"{path}.world.street_angle_deg: {self.world.street_angle_deg} deg turns the "
+                    f"UE's azimuth span {list(self.ue.azimuth_span_deg)} deg to "
+                    f"[{lo:g}, {hi:g}] deg from the street's normal; expected within "
+                    f"+-{MAX_AZIMUTH_FROM_NORMAL_DEG} deg (a narrower ue.azimuth_range_deg or an "
+                    "angle nearer 90)"
+                )
         else:
             bad = [lane for lane in self.ue.lanes if lane >= len(self.world.lanes_m)]
             if bad:
@@ -340,6 +419,19 @@ class Scenario:
                     f"{path}.ue.lanes: lane {bad[0]} does not exist "
                     f"(world.lanes_m has {len(self.world.lanes_m)})"
                 )
+
+        lowest = ANTENNA_ABOVE_ROOF_RANGE_M[0] + SIZE_RANGES_M["car"][2][1]
+        if (
+            self.traffic.vehicle_sizes == "drawn"
+            and self.ue.antenna_above_roof_m is None
+            and self.ue.antenna_height_m < lowest
+        ):
+            raise ScenarioError(
+                f"{path}.ue.antenna_height_m: {self.ue.antenna_height_m} m is inside or on the "
+                f"roof of a drawn car (up to {SIZE_RANGES_M['car'][2][1]} m high with "
+                'traffic.vehicle_sizes "drawn"); expected >= '
+                f"{lowest:g} m, or set ue.antenna_above_roof_m (the antenna then follows the roof)"
+            )
 
     def with_overrides(self, **changes: Any) -> Scenario:
         """A copy with top-level fields or ``image_*`` fields replaced (used by the CLI)."""

@@ -185,8 +185,12 @@ def write_views(
 
     if int(num_paths) < 0:
         raise ValueError(f"num_paths must be >= 0, got {num_paths}")
+    if not (np.isfinite(margin_m) and margin_m >= 0):
+        raise ValueError(f"margin_m: expected a finite margin >= 0 [m], got {margin_m}")
     twin = DigitalTwin.load(twin_dir)
     result = None if sim_dir is None else read_simulation(sim_dir)
+    if sim_dir is not None:
+        check_simulation_of(twin_dir, sim_dir)
     if image_path is not None:
         from PIL import Image
 
@@ -200,6 +204,35 @@ def write_views(
     else:
         image, where = find_camera_image(twin)
     return draw_views(twin, result, out_dir, image, where, int(num_paths), margin_m, sim_dir)
+
+
+def check_simulation_of(twin_dir, sim_dir) -> None:
+    """Refuse a simulation of another twin: its ``result.json`` records the SHA-256 of the
+    ``twin.json`` it simulated (``twin_sha256``), which must be this twin's.
+
+    Raises
+    ------
+    ValueError
+        The fingerprints differ, or the simulation records none (written before fingerprints,
+        or by hand): simulate the twin again.
+    """
+    import json
+
+    from meshtwin.simulate_run import twin_fingerprint
+
+    recorded = json.loads((Path(sim_dir) / "result.json").read_text(encoding="utf-8")).get(
+        "twin_sha256"
+    )
+    if recorded is None:
+        raise ValueError(
+            f"{sim_dir}: the simulation does not record which twin it simulated (no twin_sha256 "
+            f"in result.json); simulate this twin again with `meshtwin simulate {twin_dir}`"
+        )
+    if recorded != twin_fingerprint(twin_dir):
+        raise ValueError(
+            f"{sim_dir}: is a simulation of another twin (or of this twin before it was rebuilt), "
+            f"not of {twin_dir}; simulate it with `meshtwin simulate {twin_dir}`"
+        )
 
 
 def draw_views(

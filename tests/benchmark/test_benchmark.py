@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from meshtwin.benchmark import BenchmarkConfig, method_names, run_benchmark, validate_results
+from tests.figures import assert_figure
 
 METHODS = method_names()
 
@@ -76,6 +77,16 @@ def test_results_have_the_documented_shape_and_ranges(tiny_run):
     assert set(on_disk["dba_std"]) == set(METHODS)
     assert on_disk["dba_std"]["gps_los"]["overall"] == 0.0
     assert any("end_to_end: seed 1" in line for line in lines)
+    # with the noisy perception each seed is a perception draw: one twin set per seed, every
+    # twin row run once per seed (its spread is the perception's), the others once
+    from meshtwin.benchmark import get_method
+
+    assert any(line.startswith("twins: seed 1:") for line in lines)
+    assert on_disk["config"]["split"] == "dev"
+    assert all(v["split"] == "dev" and v["data_seed"] for v in on_disk["scenarios"].values())
+    assert len(on_disk["fallbacks"]["per_seed"]) == 2
+    twin_rows = [m for m in METHODS if get_method(m).twin]
+    assert twin_rows and all(m in on_disk["dba_std"] for m in twin_rows)
     # the ceiling (true noise-free powers) and the DBA split by condition
     assert on_disk["dba"]["ceiling"]["overall"] >= on_disk["dba"]["gps_los"]["overall"]
     by = on_disk["dba_by_condition"]
@@ -96,7 +107,7 @@ def test_tables_report_and_figures_are_written(tiny_run):
     assert "Table I" in report and "real DeepSense 6G data" in report
     assert "random weights" in report
     for png in ("dba.png", "explain.png", "explain_map.png", "view/top.png", "view/side.png"):
-        assert (out / png).stat().st_size > 5000
+        assert_figure(out / png)
     assert (out / "view" / "paths.csv").is_file()
     assert "explain.png" in report and "view/top.png" in report
 
@@ -114,21 +125,27 @@ def test_tables_report_and_figures_are_written(tiny_run):
 #: nearest points (DT-mesh-hedged and DT-mesh-Adapt: one synth32 sample each), and when the
 #: mesh rows recalled missed static objects from earlier frames (DT-mesh-hedged: one sample), and
 #: when the mesh rows fitted the UE position through the pass's latest GPS fixes (the tiny run's
-#: synth31 fixes err by 0.7 m; DT-mesh 0.779 -> 0.867 overall; GPS-LoS-track is new).
+#: synth31 fixes err by 0.7 m; DT-mesh 0.779 -> 0.867 overall; GPS-LoS-track is new), and when
+#: the honest-evaluation release regenerated the scenarios (drawn vehicle sizes, turned streets,
+#: antenna offsets), renumbered the noisy instances and made every twin row a mean over 2
+#: perception seeds: at this tiny run's ground-truth settings (5000 rays, depth 1) six of the
+#: eight synth31 test samples are now blocked so deeply that the measured best beam is noise (the
+#: widest beam, amplified most, reads -76.6 dBm from noise alone), so even the ceiling scores
+#: 0.25 there; the pin checks reproducibility, not quality.
 PINNED = {
-    "ceiling": (1.0, 1.0, 1.0, 0.923077),
-    "gps_los": (0.691667, 0.613333, 0.661538, 0.923077),
-    "gps_los_track": (0.858333, 0.866667, 0.861538, 0.923077),
-    "dt_point": (0.608333, 0.613333, 0.610256, 0.769231),
-    "dt_point_adapt": (0.475, 0.633333, 0.535897, 0.846154),
-    "dt_point_adapt_beams": (0.6, 0.6, 0.6, 0.692308),
-    "dt_mesh": (0.866667, 0.866667, 0.866667, 0.923077),
-    "dt_mesh_frame": (0.683333, 0.666667, 0.676923, 0.923077),
-    "dt_mesh_coherent": (0.866667, 0.866667, 0.866667, 0.923077),
-    "dt_mesh_hedged": (0.866667, 0.813333, 0.846154, 0.923077),
-    "dt_mesh_adapt": (0.858333, 0.933333, 0.887179, 0.846154),
-    "dt_mesh_adapt_beams": (0.866667, 0.92, 0.887179, 0.846154),
-    "dt_mesh_calibrated": (0.866667, 0.866667, 0.866667, 0.923077),
+    "ceiling": (0.25, 1.0, 0.538462, 1.0),
+    "gps_los": (0.2, 0.626667, 0.364103, 0.846154),
+    "gps_los_track": (0.233333, 0.706667, 0.415385, 0.846154),
+    "dt_point": (0.179167, 0.56, 0.325641, 0.576923),
+    "dt_point_adapt": (0.170833, 0.553333, 0.317949, 0.576923),
+    "dt_point_adapt_beams": (0.15, 0.546667, 0.302564, 0.538462),
+    "dt_mesh": (0.233333, 0.506667, 0.338462, 0.884615),
+    "dt_mesh_frame": (0.2, 0.586667, 0.348718, 0.923077),
+    "dt_mesh_coherent": (0.233333, 0.48, 0.328205, 0.884615),
+    "dt_mesh_hedged": (0.233333, 0.493333, 0.333333, 0.884615),
+    "dt_mesh_adapt": (0.233333, 0.526667, 0.346154, 0.884615),
+    "dt_mesh_adapt_beams": (0.233333, 0.433333, 0.310256, 0.846154),
+    "dt_mesh_calibrated": (0.233333, 0.506667, 0.338462, 0.884615),
 }
 
 
@@ -148,6 +165,15 @@ def test_a_tiny_fixed_run_gives_the_pinned_values(tiny_run):
         if not np.allclose(got[m], PINNED[m], rtol=0, atol=1e-3)
     }
     assert not wrong, repr(wrong)
+    # DT-mesh-Calibrated ranks like DT-mesh here, and must: the tiny run takes one Adam step
+    # (material_iterations=1) on 2 samples, which moves the materials by one learning-rate step
+    # (checked below) and the beam powers by far less than the gaps between the top beams
+    fit = json.loads((tiny_run[0] / "materials.json").read_text())
+    moved = [
+        abs(fit["fitted"][c]["relative_permittivity"] - fit["initial"][c]["relative_permittivity"])
+        for c in fit["classes"]
+    ]
+    assert max(moved) > 0 and len(fit["loss_curve_db2"]) == 1
     # the end-to-end network trains on synth32's 11 train samples and synth31's 6 calibration
     # samples (synth32's 6 are among its train samples; before: counted twice, 23 in all)
     assert [line for line in lines if "end_to_end: seed 0: trained on 17 samples" in line]
@@ -235,8 +261,8 @@ def test_explain_script(tiny_run, tmp_path):
     index = json.loads((data / "summary.json").read_text())["num_samples"]
     argv = [str(data), "--index", str(index), "--max-depth", "1", "--out", str(tmp_path)]
     assert _script("explain").main(argv) == 0
-    assert (tmp_path / "explain.png").stat().st_size > 5000
-    assert (tmp_path / "explain_map.png").stat().st_size > 5000
+    assert_figure(tmp_path / "explain.png")
+    assert_figure(tmp_path / "explain_map.png")
 
 
 def test_results_doc_is_generated_from_results_json(tiny_run, tmp_path):
@@ -308,7 +334,9 @@ def test_a_rerun_resumes_from_the_kept_stages_with_the_same_results(tiny_run, tm
     run = tmp_path / "r"
     shutil.copytree(out, run)
     kept = sorted(p.name.split(".")[0] for p in (run / "stages").glob("*.pkl"))
-    assert kept == sorted(["twins-mesh-frame"] + [f"method-{m}" for m in METHODS])
+    # one twin stage per perception seed (the tiny run's 2 seeds)
+    twin_stages = ["twins-mesh-frame-seed0", "twins-mesh-frame-seed1"]
+    assert kept == sorted(twin_stages + [f"method-{m}" for m in METHODS])
     lines = []
     again = run_benchmark(_tiny_config(SCENES[:2]), run, log=lines.append)
     assert sorted(again["resumed_stages"]) == kept

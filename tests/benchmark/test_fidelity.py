@@ -245,7 +245,6 @@ def test_a_scenario_file_that_does_not_match_gives_a_one_line_error(
     assert not (tmp_path / "o").exists()
 
 
-@pytest.mark.slow
 def test_a_scenario_with_another_world_is_caught_by_the_re_trace(tiny_dataset, tmp_path):
     wrong = write_json(tmp_path / "wrong.json", {**TINY, "seed": 8})
     settings = FidelitySettings(samples=1, samples_per_src=5000, rows=("true_world",))

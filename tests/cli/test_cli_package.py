@@ -52,8 +52,9 @@ def test_every_option_explains_itself():
             ["build", "--out", "o"],
             {
                 "perception": None,
-                "noise": "mild",
-                "seed": 0,
+                # None: not given (an error with a backend other than noisy; mild for noisy)
+                "noise": None,
+                "seed": None,
                 "depth_kind": "relative",
                 "mesh_method": "grid",
                 "solid": False,
@@ -74,7 +75,7 @@ def test_every_option_explains_itself():
                 "samples_per_src": 20000,
                 "max_depth": 2,
                 "perception": "oracle",
-                "noise": "mild",
+                "noise": None,
                 "seed": 0,
             },
         ),
@@ -91,7 +92,7 @@ def test_parent_parsers_are_fresh():
     a = perception_options(["oracle"], "oracle", "x")
     b = perception_options(["oracle"], "oracle", "x")
     a.set_defaults(noise="harsh")
-    assert b.parse_args([]).noise == "mild"
+    assert b.parse_args([]).noise is None  # not given: DEFAULT_NOISE where it applies
 
 
 def test_out_is_required_where_it_was(capsys):

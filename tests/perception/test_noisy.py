@@ -1,8 +1,14 @@
-"""The ``noisy`` perception backend: each effect in isolation, the presets, determinism, errors."""
+"""The ``noisy`` perception backend: each effect in isolation, the presets, determinism, the
+renumbering of its instances, errors.
+
+The backend renumbers its instances ``1..n`` in a random order, as a segmenter does, so the
+effects are checked on its output matched back to the clean instances by mask overlap
+(:func:`_matched_to`), never by id."""
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 
 import numpy as np
@@ -69,6 +75,43 @@ def _log_ratio(out: PerceptionResult, clean: PerceptionResult) -> np.ndarray:
     return np.log(out.depth_m[finite].astype(np.float64) / clean.depth_m[finite])
 
 
+def _matched_to(out: PerceptionResult, clean: PerceptionResult) -> PerceptionResult:
+    """``out`` with each instance renumbered to the clean instance its mask overlaps most.
+
+    Instances on no clean instance's pixels (spurious ones) get the ids above the largest clean
+    id, in the order of their output ids; instances that hold no pixel keep no id (dropped
+    here). Two output instances on the same clean one fail the test.
+    """
+    top = max((i.instance_id for i in clean.instances), default=0)
+    new_ids, spurious = {}, top
+    for inst in out.instances:
+        mask = out.instance_id == inst.instance_id
+        if not mask.any():
+            continue
+        under = np.bincount(clean.instance_id[mask], minlength=top + 1)
+        under[0] = 0
+        if under.any():
+            new_ids[inst.instance_id] = int(under.argmax())
+        else:
+            spurious += 1
+            new_ids[inst.instance_id] = spurious
+    assert len(set(new_ids.values())) == len(new_ids), new_ids
+    lut = np.zeros(int(out.instance_id.max(initial=0)) + 1, dtype=np.int32)
+    for k, v in new_ids.items():
+        lut[k] = v
+    instances = sorted(
+        (
+            dataclasses.replace(i, instance_id=new_ids[i.instance_id])
+            for i in out.instances
+            if i.instance_id in new_ids
+        ),
+        key=lambda i: i.instance_id,
+    )
+    return PerceptionResult(
+        out.depth_m, lut[out.instance_id], tuple(instances), out.depth_kind, out.backend
+    )
+
+
 def _check_invariants(out: PerceptionResult, clean: PerceptionResult) -> None:
     assert out.depth_m.dtype == np.float32
     assert out.instance_id.dtype == np.int32
@@ -80,13 +123,12 @@ def _check_invariants(out: PerceptionResult, clean: PerceptionResult) -> None:
     boxes = boxes_from_masks(out.instance_id)
     ids = {i.instance_id for i in out.instances}
     assert set(boxes) == ids  # no instance left with an empty mask (none was empty here)
-    old_ids = {i.instance_id for i in clean.instances}
-    max_old = max(old_ids)
+    assert sorted(ids) == list(range(1, len(ids) + 1))  # renumbered 1..n
+    assert [i.instance_id for i in out.instances] == sorted(ids)
     for inst in out.instances:
         assert inst.box_xyxy_px == boxes[inst.instance_id]
         assert inst.class_name in CLASS_IDS and inst.class_name not in ("none", "ground")
         assert 0.0 <= inst.score <= 1.0
-        assert inst.instance_id in old_ids or inst.instance_id > max_old
     assert out.backend.startswith("noisy:")
 
 
@@ -94,11 +136,13 @@ def _check_invariants(out: PerceptionResult, clean: PerceptionResult) -> None:
 # Clean, determinism
 
 
-def test_clean_is_identity(scene):
+def test_clean_is_identity_up_to_the_renumbering(scene):
     out = degrade(scene, "clean", seed=3)
     assert np.array_equal(out.depth_m, scene.depth_m)
-    assert np.array_equal(out.instance_id, scene.instance_id)
-    assert out.instances == scene.instances
+    matched = _matched_to(out, scene)
+    assert np.array_equal(matched.instance_id, scene.instance_id)
+    assert matched.instances == scene.instances
+    _check_invariants(out, scene)
     assert out.backend == "noisy:clean"
     assert out.depth_kind == "range"
     # Also for an all-zero custom-built config, which equals the clean preset.
@@ -114,6 +158,46 @@ def test_same_seed_same_output_different_seed_differs(scene):
     assert a.instances == b.instances
     assert not np.array_equal(a.depth_m, c.depth_m)
     assert a.backend == "noisy:harsh"
+
+
+def _id_map(out: PerceptionResult, clean: PerceptionResult) -> dict[int, int]:
+    """Clean id -> the output id of the instance on its pixels (matched by mask overlap)."""
+    matched = _matched_to(out, clean)
+    return {
+        int(t): int(o)
+        for t, o in zip(matched.instance_id.ravel(), out.instance_id.ravel(), strict=True)
+        if t > 0
+    }
+
+
+def test_ids_are_renumbered_in_a_random_order(scene):
+    """No true id leaks: the ids are 1..n in an order drawn per seed, unrelated between seeds
+    (frames), and the same seed gives the same ids."""
+    true_ids = [i.instance_id for i in scene.instances]
+    maps = [_id_map(degrade(scene, "clean", seed), scene) for seed in range(400)]
+    for m in maps:
+        assert sorted(m) == true_ids and sorted(m.values()) == [1, 2, 3, 4]
+    kept_true = np.mean([m[k] == k for m in maps for k in true_ids])
+    assert 0.18 < kept_true < 0.32  # chance: 1/4 (with the ground truth's ids it was 1)
+    orders = [tuple(m[k] for k in true_ids) for m in maps]
+    assert len(set(orders)) == 24  # every order of 4 ids occurs
+    assert np.mean([a == b for a, b in itertools.pairwise(orders)]) < 0.1
+    # each object gets each id about equally often: nothing ties an id to an object
+    for k in true_ids:
+        share = np.bincount([m[k] for m in maps], minlength=5)[1:] / len(maps)
+        assert np.all((share > 0.17) & (share < 0.33)), (k, share)
+    assert _id_map(degrade(scene, "mild", 7), scene) == _id_map(degrade(scene, "mild", 7), scene)
+
+
+def test_renumbering_draws_from_its_own_stream(scene):
+    """The order of the ids does not depend on the other effects' draws (the same seed and the
+    same instances give the same ids), nor do the other effects on the renumbering."""
+    for seed in range(20):
+        plain = _id_map(degrade(scene, "clean", seed), scene)
+        scored = degrade(scene, NoiseConfig(score_noise=0.5, depth_noise_rel=0.02), seed)
+        assert _id_map(scored, scene) == plain
+        ref = _matched_to(degrade(scene, NoiseConfig(score_noise=0.5), seed), scene)
+        assert _matched_to(scored, scene).instances == ref.instances
 
 
 def test_backend_names(scene):
@@ -227,7 +311,8 @@ def test_unknown_input_depth_becomes_inf_never_nan(scene):
 
 @pytest.mark.parametrize("radius", [1, 2, 3])
 def test_bleed_grows_mask_by_radius(scene, radius):
-    out = degrade(scene, NoiseConfig(mask_bleed_px=radius), seed=0)
+    raw = degrade(scene, NoiseConfig(mask_bleed_px=radius), seed=0)
+    out = _matched_to(raw, scene)
     car_old = scene.instance_id == CAR
     car_new = out.instance_id == CAR
     # Surrounded by ground (id 0): the mask becomes every pixel within `radius` of it.
@@ -236,7 +321,7 @@ def test_bleed_grows_mask_by_radius(scene, radius):
     u0, v0, u1, v1 = scene.instance(CAR).box_xyxy_px
     assert out.instance(CAR).box_xyxy_px == (u0 - radius, v0 - radius, u1 + radius, v1 + radius)
     assert np.array_equal(out.depth_m, scene.depth_m)  # depth untouched
-    _check_invariants(out, scene)
+    _check_invariants(raw, scene)
 
 
 def test_bleed_respects_occlusion_priority():
@@ -248,7 +333,7 @@ def test_bleed_respects_occlusion_priority():
     inst[15:25, 25:35] = 2  # near car in front of it
     depth[15:25, 25:35] = 8.0
     clean = _result(depth, inst, {1: "building", 2: "car"})
-    out = degrade(clean, NoiseConfig(mask_bleed_px=2), seed=0)
+    out = _matched_to(degrade(clean, NoiseConfig(mask_bleed_px=2), seed=0), clean)
     car_old = inst == 2
     expected_car = ndimage.distance_transform_edt(~car_old) <= 2
     assert np.array_equal(out.instance_id == 2, expected_car)
@@ -260,7 +345,8 @@ def test_bleed_respects_occlusion_priority():
 
 @pytest.mark.parametrize("radius", [1, 2])
 def test_erosion_shrinks_mask(scene, radius):
-    out = degrade(scene, NoiseConfig(mask_erosion_px=radius), seed=0)
+    raw = degrade(scene, NoiseConfig(mask_erosion_px=radius), seed=0)
+    out = _matched_to(raw, scene)
     u0, v0, u1, v1 = scene.instance(CAR).box_xyxy_px
     assert out.instance(CAR).box_xyxy_px == (u0 + radius, v0 + radius, u1 - radius, v1 - radius)
     car_new = out.instance_id == CAR
@@ -273,7 +359,8 @@ def test_erosion_shrinks_mask(scene, radius):
     else:
         assert not pole_new.any()
         assert POLE not in {i.instance_id for i in out.instances}
-    _check_invariants(out, scene)
+        assert len(raw.instances) == len(scene.instances) - 1
+    _check_invariants(raw, scene)
 
 
 def test_erosion_ignores_image_border():
@@ -292,7 +379,7 @@ def test_miss_prob_one_drops_everything(scene):
 
 
 def test_miss_prob_small_drops_only_small(scene):
-    out = degrade(scene, NoiseConfig(miss_prob_small=1.0, small_px=200), seed=0)
+    out = _matched_to(degrade(scene, NoiseConfig(miss_prob_small=1.0, small_px=200), 0), scene)
     assert {i.instance_id for i in out.instances} == {BUILDING, CAR, POLE}
     assert not (out.instance_id == PERSON).any()
 
@@ -309,8 +396,9 @@ def test_spurious_instances(scene):
     counts = []
     old_ids = {i.instance_id for i in scene.instances}
     for seed in range(150):
-        out = degrade(scene, cfg, seed)
-        _check_invariants(out, scene)
+        raw = degrade(scene, cfg, seed)
+        _check_invariants(raw, scene)
+        out = _matched_to(raw, scene)
         new = [i for i in out.instances if i.instance_id not in old_ids]
         counts.append(len(new))
         assert [i.instance_id for i in new] == list(range(5, 5 + len(new)))
@@ -359,7 +447,7 @@ def test_confusion_maps_only_within_table():
     swaps = dict.fromkeys(classes, 0)
     runs = 300
     for seed in range(runs):
-        out = degrade(clean, NoiseConfig(class_confusion=1.0), seed)
+        out = _matched_to(degrade(clean, NoiseConfig(class_confusion=1.0), seed), clean)
         assert np.array_equal(out.instance_id, clean.instance_id)
         for before, after in zip(clean.instances, out.instances, strict=True):
             if after.class_name != before.class_name:
@@ -376,7 +464,7 @@ def test_confusion_maps_only_within_table():
 def test_score_noise(scene):
     scores = []
     for seed in range(20):
-        out = degrade(scene, NoiseConfig(score_noise=0.3), seed)
+        out = _matched_to(degrade(scene, NoiseConfig(score_noise=0.3), seed), scene)
         scores += [i.score for i in out.instances]
         assert np.array_equal(out.instance_id, scene.instance_id)
     scores = np.array(scores)
@@ -388,8 +476,10 @@ def test_instances_empty_in_input_are_kept(scene):
     extra = Instance(9, "sign", 1.0, (0.0, 0.0, 1.0, 1.0))  # no pixel holds id 9
     clean = dataclasses.replace(scene, instances=(*scene.instances, extra))
     out = degrade(clean, NoiseConfig(mask_bleed_px=1.0, spurious_per_image=2.0), seed=1)
-    assert out.instance(9) == extra
-    assert all(i.instance_id > 9 for i in out.instances if i.instance_id not in range(1, 10))
+    held = set(np.unique(out.instance_id).tolist())
+    empty = [i for i in out.instances if i.instance_id not in held]
+    assert len(empty) == 1 and dataclasses.replace(empty[0], instance_id=9) == extra
+    assert sorted(i.instance_id for i in out.instances) == list(range(1, len(out.instances) + 1))
 
 
 # ------------------------------------------------------------------------------------------
@@ -412,7 +502,12 @@ def _error_proxy(out: PerceptionResult, clean: PerceptionResult) -> float:
 
 def test_presets_degrade_in_order(scene):
     errors = {
-        name: np.mean([_error_proxy(degrade(scene, name, seed), scene) for seed in range(6)])
+        name: np.mean(
+            [
+                _error_proxy(_matched_to(degrade(scene, name, seed), scene), scene)
+                for seed in range(6)
+            ]
+        )
         for name in ("clean", "mild", "harsh")
     }
     assert errors["clean"] == 0.0

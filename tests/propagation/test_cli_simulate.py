@@ -6,6 +6,7 @@ import numpy as np
 
 from meshtwin.cli import main
 from meshtwin.parallel import ClusterConfig
+from tests.figures import assert_figure
 
 
 def test_simulate_both_modes(tiny_dataset, tmp_path, capsys):
@@ -20,7 +21,7 @@ def test_simulate_both_modes(tiny_dataset, tmp_path, capsys):
         assert len(d["l1_powers"]) == 6 and d["paths"] and d["flags"] == []
         z = np.load(out / "result.npz")
         assert int(np.argmax(z["l2_powers"])) == d["best_l2_beam"]
-        assert (out / "profile.png").stat().st_size > 1000
+        assert_figure(out / "profile.png")
     capsys.readouterr()
     assert main(["simulate", str(tmp_path / "none"), "--out", str(tmp_path / "x")]) == 2
     assert "not a saved twin" in capsys.readouterr().err
@@ -99,7 +100,7 @@ def test_adapt_materials_runs_and_reports(tiny_dataset, tmp_path, capsys):
     assert len(report["loss_curve_db2"]) == 2 and "building" in report["fitted"]
     assert (out / "loss_curve.png").is_file()
     # mesh mode fits on the benchmark's DT-mesh twins unless told otherwise
-    meshing = json.loads((out / "summary.json").read_text())["meshing"]
+    meshing = json.loads((out / "adapt_run.json").read_text())["meshing"]
     assert meshing["completion"] == "amodal" and meshing["ue_body"] and meshing["ue_from_image"]
 
 
@@ -132,7 +133,7 @@ def test_adapt_linear_on_enough_samples(tmp_path, capsys):
     ]
     assert main(argv) == 0
     assert "linear map (ridge) on 12 samples" in capsys.readouterr().out
-    summary = json.loads((out / "summary.json").read_text())
+    summary = json.loads((out / "adapt_run.json").read_text())
     assert summary["fit"]["loss_final"] < summary["fit"]["loss_identity"]
     assert summary["meshing"] is None  # point mode: the paper's twin
     assert (out / "adaptation.npz").is_file() and (out / "example_profiles.png").is_file()
@@ -141,6 +142,17 @@ def test_adapt_linear_on_enough_samples(tmp_path, capsys):
     argv[-1] = str(beams)
     assert main(argv) == 0
     assert "linear map (beams) on 12 samples: beam-power MSE" in capsys.readouterr().out
-    summary = json.loads((beams / "summary.json").read_text())
+    summary = json.loads((beams / "adapt_run.json").read_text())
     assert summary["fit"]["ridge"] in summary["fit"]["ridge_grid"]
     assert LinearAdaptation.load(beams / "adaptation").method == "beam_ridge"
+    # into the dataset's own folder: refused, and with --force the dataset's files (its
+    # summary.json among them) are kept
+    ds = tmp_path / "d"
+    before = {p.relative_to(ds): p.read_bytes() for p in ds.rglob("*") if p.is_file()}
+    argv[-1] = str(ds)
+    assert main(argv) == 2
+    assert "not the output of 'meshtwin adapt'" in capsys.readouterr().err
+    assert main([*argv, "--force"]) == 0
+    after = {p.relative_to(ds): p.read_bytes() for p in ds.rglob("*") if p.is_file()}
+    assert {k: after[k] for k in before} == before
+    assert (ds / "adapt_run.json").is_file()

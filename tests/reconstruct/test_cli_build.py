@@ -9,6 +9,7 @@ from PIL import Image
 
 from meshtwin.cli import main
 from meshtwin.perception.noisy import noisy_perception
+from meshtwin.perception.oracle import oracle_perception
 from meshtwin.reconstruct.build import build_twin
 from meshtwin.twin import TwinWarning
 
@@ -40,6 +41,12 @@ def test_build_a_sample(tiny_dataset, tmp_path, capsys):
         (["--index", "1", "--recall-frames", "-1"], "--recall-frames must be >= 0"),
         (["--index", "1", "--recall-frames", "2", "--site-twin", "s"], "a site twin's static"),
         (["--index", "1", "--gps-track", "0"], "--gps-track must be >= 1"),
+        # options that do not apply are refused, not ignored
+        (["--index", "1", "--ue-gps", "40.0,-100.0"], "--ue-gps is the fix of an --image"),
+        (["--index", "1", "--noise", "harsh"], "--noise applies to --perception noisy"),
+        (["--index", "1", "--seed", "3"], "--perception oracle has no noise to seed"),
+        (["--index", "1", "--depth-model", "m.onnx"], "--depth-model is a model of"),
+        (["--index", "1", "--perception", "noisy", "--detector", "d.onnx"], "--detector is a"),
     ],
 )
 def test_bad_dataset_arguments(tiny_dataset, tmp_path, capsys, argv, message):
@@ -62,6 +69,8 @@ def test_bad_photo_arguments(tiny_dataset, tmp_path, capsys):
         ([*photo, "--perception", "oracle"], "needs the ground-truth sidecars"),
         ([*photo, "--recall-frames", "2"], "--image has none to recall from"),
         ([*photo, "--gps-track", "5"], "--image has one fix"),
+        ([*photo, "--index", "2"], "--index picks a sample of DATASET_DIR"),
+        ([*photo, "--noise", "mild"], "--noise applies to --perception noisy, not to onnx"),
     ]
     for argv, message in cases:
         assert main(["build", *argv, "--out", str(tmp_path / "o")]) == 2, argv
@@ -71,17 +80,34 @@ def test_bad_photo_arguments(tiny_dataset, tmp_path, capsys):
     assert "expected LAT,LON" in capsys.readouterr().err
 
 
+#: Least mask IoU for a perceived instance to be a true object (the PASCAL VOC criterion): the
+#: noisy backend renumbers its instances, so they are matched to the truth by mask overlap.
+MATCH_IOU = 0.5
+
+
+def _truth_of(per, truth_ids) -> dict[int, int]:
+    """Perceived instance id -> the true object id its mask overlaps by IoU >= MATCH_IOU."""
+    out = {}
+    for inst in per.instances:
+        mask = per.instance_id == inst.instance_id
+        ids, inter = np.unique(truth_ids[mask], return_counts=True)
+        for t, n in zip(ids.tolist(), inter.tolist(), strict=True):
+            if t > 0 and n / np.count_nonzero(mask | (truth_ids == t)) >= MATCH_IOU:
+                out[inst.instance_id] = t
+    return out
+
+
 def _centroid_error(ds, row, preset, seed):
     truth = json.loads((ds.sidecar_paths[row] / "sample.json").read_text())
     by_id = {o["instance_id"]: o for o in truth["objects"]}
     per = noisy_perception(ds.sidecar_paths[row], preset, seed, (135, 240))
+    truth_of = _truth_of(per, oracle_perception(ds.sidecar_paths[row], (135, 240)).instance_id)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", TwinWarning)
         twin = build_twin(per, ds.site, ds.ue_latlon_deg[row, 0])
-    clean = {o["instance_id"]: o for o in truth["objects"]}
     errors = []
     for o in twin.objects:
-        t = by_id.get(o.object_id) or clean.get(o.object_id)
+        t = by_id.get(truth_of.get(o.object_id))
         if t is None or len(o.points_m) == 0:
             errors.append(5.0)  # spurious: counts as a large miss
             continue
@@ -89,12 +115,9 @@ def _centroid_error(ds, row, preset, seed):
         hi = np.max([p["bounds_m"][1] for p in t["parts"]], axis=0)
         c = o.points_m.mean(axis=0)
         errors.append(float(np.linalg.norm(np.maximum(lo - c, 0) + np.maximum(c - hi, 0))))
+    found = {truth_of.get(o.object_id) for o in twin.objects}
     missed = sum(
-        1
-        for k, t in by_id.items()
-        if t["pixels"] > 0
-        and t["class"] != "ground"
-        and k not in {o.object_id for o in twin.objects}
+        1 for k, t in by_id.items() if t["pixels"] > 0 and t["class"] != "ground" and k not in found
     )
     return float(np.mean(errors + [5.0] * missed))
 
@@ -144,3 +167,24 @@ def test_build_makes_the_twin_the_library_makes(tiny_dataset, tiny_ds, tmp_path,
         if a.mesh is not None:
             assert a.mesh.method == b.mesh.method
             np.testing.assert_allclose(a.mesh.vertices_m, b.mesh.vertices_m, atol=1e-4)
+
+
+def test_a_glitched_gps_fix_is_rejected_and_said(tiny_dataset, tmp_path, capsys):
+    import shutil
+
+    ds = tmp_path / "ds"
+    shutil.copytree(tiny_dataset, ds)
+    gps = ds / "unit2" / "GPS_data" / "GPS_location_2.txt"
+    lat, lon = (float(v) for v in gps.read_text().split())
+    gps.write_text(f"{lat + 0.01}\n{lon}\n")  # a 1.1 km jump of the middle fix
+    good, bad = tmp_path / "good", tmp_path / "bad"
+    assert main(["build", str(tiny_dataset), "--index", "3", "--out", str(good)]) == 0
+    capsys.readouterr()
+    assert main(["build", str(ds), "--index", "3", "--out", str(bad)]) == 0
+    err = capsys.readouterr().err
+    assert "1 fix(es) rejected as outliers (sample index 2)" in err
+    d = json.loads((bad / "twin.json").read_text())
+    assert d["info"]["source"]["gps_track"]["rejected"] == [2]
+    ue_good = json.loads((good / "twin.json").read_text())["ue"]["position_m"]
+    # the glitch moves the UE by the fit's own noise, not by a share of 1.1 km
+    assert np.linalg.norm(np.subtract(d["ue"]["position_m"], ue_good)) < 3.0

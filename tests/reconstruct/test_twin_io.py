@@ -115,3 +115,60 @@ def test_load_rejects_a_non_twin(tmp_path):
     (tmp_path / "twin.json").write_text(json.dumps({"format": "other/1"}))
     with pytest.raises(ValueError, match=r"expected format 'meshtwin-twin/1'"):
         DigitalTwin.load(tmp_path)
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("position_m", [float("nan"), 1.0, 2.0], "position_m: expected 3 finite"),
+        ("position_m", [1.0, 2.0], "position_m: expected 3 finite"),
+        ("reflectance", -0.5, "reflectance: expected a finite value >= 0"),
+        ("reflectance", float("inf"), "reflectance: expected a finite value >= 0"),
+    ],
+)
+def test_a_bad_point_reflector_in_twin_json_is_named(saved, tmp_path, field, value, message):
+    import shutil
+
+    folder = tmp_path / "twin"
+    shutil.copytree(saved, folder)
+    d = json.loads((folder / "twin.json").read_text())
+    obj = next(o for o in d["objects"] if o["reflector"] is not None)
+    obj["reflector"][field] = value
+    (folder / "twin.json").write_text(json.dumps(d))
+    with pytest.raises(ValueError, match=message) as err:
+        DigitalTwin.load(folder)
+    assert obj["name"] in str(err.value) and "twin.json" in str(err.value)
+
+
+def test_a_non_finite_ue_in_twin_json_is_named(saved, tmp_path):
+    import shutil
+
+    folder = tmp_path / "twin"
+    shutil.copytree(saved, folder)
+    d = json.loads((folder / "twin.json").read_text())
+    d["ue"]["position_m"] = [1.0, float("nan"), 1.6]
+    (folder / "twin.json").write_text(json.dumps(d))
+    with pytest.raises(ValueError, match=r"ue\.position_m: expected 3 finite ENU"):
+        DigitalTwin.load(folder)
+
+
+@pytest.mark.parametrize(
+    ("where", "message"),
+    [
+        ("bs", "nearer than its far-field distance"),
+        ("below", "on or below the ground"),
+        ("nan", "expected 3 finite ENU coordinates"),
+    ],
+)
+def test_the_mesh_mode_refuses_a_ue_it_cannot_trace_from(twin, where, message):
+    from meshtwin.data import Site
+    from meshtwin.propagation.sionna_mesh import MeshSimulator
+
+    site = Site("t", 33.42, -111.93, 4.0, 120.0)
+    ue = {
+        "bs": np.asarray(twin.bs.position_m, dtype=float) + [0.1, 0.0, 0.0],
+        "below": np.array([10.0, 0.0, -0.5]),
+        "nan": np.array([10.0, np.nan, 1.6]),
+    }[where]
+    with pytest.raises(ValueError, match=message):
+        MeshSimulator(twin, site.l2, site.l1).check_ue(ue)

@@ -135,3 +135,26 @@ def test_azimuths_grow_towards_the_image_left(heading_deg):
     assert hidden_azimuth_ends(site.camera, ahead, True, False) == (False, True)
     assert hidden_azimuth_ends(site.camera, ahead, False, True) == (True, False)
     assert hidden_azimuth_ends(site.camera, ahead, True, True) == (True, True)
+
+
+def test_the_twins_ue_direction_is_the_true_ues_on_generated_samples(tiny_ds):
+    """End to end on generated samples: the completed twin's UE antenna lies in the direction
+    of the generator's true UE antenna (its sidecar's ``ue_position_m``), within the camera's
+    angular resolution (a wrong frame, sign or car would miss by degrees)."""
+    from meshtwin.benchmark.conditions import _sidecar
+    from meshtwin.reconstruct.meshing import MeshingConfig
+    from meshtwin.workflows import twin_for_sample
+
+    meshing = MeshingConfig(completion="amodal", ue_body=True, ue_from_image=True)
+    bs = tiny_ds.site.bs
+    checked = 0
+    for row in range(len(tiny_ds)):
+        twin = twin_for_sample(tiny_ds, row, "oracle", meshing=meshing)
+        if not twin.ue_seen:
+            continue
+        truth = np.asarray(_sidecar(tiny_ds, row)["ue_position_m"], dtype=np.float64)
+        got, want = bs.azimuth_deg(np.stack([twin.ue_position_m, truth]))
+        # a pixel column of the 240 px, 110 deg camera is 0.46 deg; two columns of slack
+        assert abs(got - want) < 1.0, (row, got, want)
+        checked += 1
+    assert checked >= 2  # the tiny scenario's UE is in view in most samples

@@ -71,6 +71,7 @@ def test_the_traffic_planner_is_bounded(tiny_file):
         lane_directions=np.array([1]),
         street_length_m=80.0,
         sidewalks_m=np.array([-25.0]),
+        street_angle_deg=90.0,
     )
     with pytest.raises(ScenarioError, match=r"world\.lanes_m\[0\]"):
         pass_plans(scenario, world, dynamic_pool(scenario))
@@ -114,7 +115,10 @@ def saved_twin(tiny_dataset, tmp_path_factory):
 
 @pytest.mark.parametrize(
     ("position", "needle"),
-    [([float("nan"), 10.0, 1.6], "not a finite position"), ([5000.0, 0.0, 1.6], "m from the BS")],
+    [
+        ([float("nan"), 10.0, 1.6], "ue.position_m: expected 3 finite ENU coordinates"),
+        ([5000.0, 0.0, 1.6], "m from the BS"),
+    ],
 )
 def test_simulate_refuses_a_bad_ue_position(saved_twin, tmp_path, capsys, position, needle):
     import shutil

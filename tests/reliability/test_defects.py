@@ -231,3 +231,38 @@ def test_a_failed_adapt_leaves_no_folder(tiny_dataset, tmp_path, capsys):
     assert main(["adapt", str(tiny_dataset), "--calibration", "3", "--out", str(out)]) == 2
     assert "at least" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []  # before: an empty output folder was left
+
+
+# --- two runs into one --out (issue 34) ----------------------------------------------------------
+
+
+def test_a_second_synth_into_a_folder_being_written_is_refused(tiny_file, tmp_path, capsys):
+    import subprocess
+
+    out = tmp_path / "out"
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys, time\n"
+            "from meshtwin.cli._outdir import lock_out\n"
+            f"with lock_out({str(out)!r}):\n"
+            "    print('locked', flush=True)\n"
+            "    time.sleep(60)\n",
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        argv = ["synth", str(tiny_file), "--out", str(out), "--workers", "1", "--seed", "2"]
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert f"another meshtwin run (pid {holder.pid}) is writing into this folder" in err
+        assert sorted(p.name for p in out.iterdir()) == [".meshtwin.lock"]  # nothing written
+    finally:
+        holder.kill()
+        holder.wait()
+        holder.stdout.close()
+    # a lock that no process holds any more (the holder was killed) does not block the rerun
+    assert main([*argv, "--samples", "1"]) == 0

@@ -32,7 +32,7 @@ CAR = (slice(2, 6), slice(3, 7))
 def test_a_passing_car_is_removed_and_the_wall_shows_behind_it():
     frames = [_frame(), _frame(car=CAR), _frame()]
     fused = fuse_frames(frames)
-    assert fused.shape == (H, W) and fused.num_frames == 3 and fused.instances == "vote"
+    assert fused.shape == (H, W) and fused.num_frames == 3 and fused.instances == "associate"
     assert np.allclose(fused.range_m[:6], 20.0) and np.allclose(fused.range_m[6:], 15.0)
     assert np.all(fused.class_id[CAR] == CLASS_IDS["building"])
     assert np.all(fused.instance_id[:6] == 1) and np.all(fused.instance_id[6:] == 0)
@@ -84,7 +84,7 @@ def test_components_number_each_connected_object():
     depth = f.depth_m.copy()
     depth[:6, 6] = np.inf
     frame = PerceptionResult(depth, inst, f.instances, "range", "onnx")
-    fused = fuse_frames([frame, frame])
+    fused = fuse_frames([frame, frame], instances="components")
     assert fused.instances == "components"
     assert sorted(np.unique(fused.instance_id).tolist()) == [0, 1, 2]
 
@@ -97,6 +97,31 @@ def test_bad_frame_sets_raise_one_line_errors():
     assert "\n" not in str(info.value)
     with pytest.raises(FusionError, match="quantile"):
         fuse_frames([_frame()], quantile=1.5)
+    with pytest.raises(FusionError, match="'associate', 'vote', 'components', got 'auto'"):
+        fuse_frames([_frame()], instances="auto")
+
+
+def test_frames_that_number_their_instances_differently_fuse_to_one_wall():
+    """Each frame numbers its instances anew (the wall is 5, 7, 7, 3 in turn; a car in frames 1
+    and 2 takes the wall's id of another frame): the wall is one fused instance, the car gone."""
+    frames = []
+    for wall, car in ((5, None), (7, 5), (7, 3), (3, None)):
+        f = _frame(car=None if car is None else CAR)
+        inst = np.where(f.instance_id == 1, wall, np.where(f.instance_id == 2, car or 0, 0))
+        instances = tuple(
+            Instance(wall if i.instance_id == 1 else car, i.class_name, i.score, i.box_xyxy_px)
+            for i in f.instances
+        )
+        frames.append(PerceptionResult(f.depth_m, inst, instances, "range", "noisy:mild"))
+    fused = fuse_frames(frames)
+    assert np.all(fused.instance_id[:6] == 1) and np.all(fused.instance_id[6:] == 0)
+    assert [(i.instance_id, i.class_name) for i in fused.to_perception().instances] == [
+        (1, "building")
+    ]
+    # voting the frames' own ids, as the site twin did for the noisy backend, splits the wall
+    # (behind the car the frames without it say 5 and 3, elsewhere 7 wins)
+    voted = fuse_frames(frames, instances="vote")
+    assert len(np.unique(voted.instance_id[:6])) == 2
 
 
 def test_vote_is_the_per_pixel_mode():

@@ -145,3 +145,40 @@ def test_a_wall_labelled_a_tree_is_relabelled_when_the_earlier_frames_agree():
     )
     got, _ = recall_static(bus_as_truck, [_frame(bus=True), _frame(bus=True)])
     assert {i.instance_id: i.class_name for i in got.instances}[7] == "truck"
+
+
+def _renumbered(frame: PerceptionResult, new_ids: dict[int, int]) -> PerceptionResult:
+    """The frame with its instance ids replaced (``new_ids``: old -> new), as a segmenter that
+    numbers every image anew would give it."""
+    lut = np.zeros(int(frame.instance_id.max(initial=0)) + 1, np.int32)
+    for old, new in new_ids.items():
+        lut[old] = new
+    instances = tuple(
+        Instance(new_ids[i.instance_id], i.class_name, i.score, i.box_xyxy_px)
+        for i in frame.instances
+    )
+    return PerceptionResult(
+        frame.depth_m, lut[frame.instance_id], instances, frame.depth_kind, frame.backend
+    )
+
+
+def test_recall_and_vote_match_earlier_frames_by_pixels_not_by_ids():
+    # the frame's bus is 1; the earlier frames number the wall 7 and 1 and the bus 4: the wall
+    # is recalled around the bus by its pixels, whatever ids the frames gave
+    frame = _renumbered(_frame(wall=False, bus=True), {7: 1})
+    earlier = [_renumbered(_frame(bus=True), {1: 7, 7: 4}), _renumbered(_frame(), {1: 1})]
+    out, notes = recall_static(frame, earlier)
+    assert {i.class_name for i in out.instances} == {"bus", "building"}
+    wall_id = next(i.instance_id for i in out.instances if i.class_name == "building")
+    free = np.zeros((H, W), bool)
+    free[WALL] = True
+    free[BUS] = False
+    assert np.all(out.instance_id[BUS] == 1) and np.all(out.instance_id[free] == wall_id)
+    assert len(notes) == 1 and "recalled building" in notes[0]
+    # a wall labelled a tree (id 7, the id of the earlier frames' bus) is outvoted by the
+    # earlier frames' walls (ids 2 and 5), never by the earlier frames' id 7
+    frame = _renumbered(_as(_frame(bus=True), "tree"), {1: 7, 7: 3})
+    earlier = [_renumbered(_frame(bus=True), {1: 2, 7: 7}), _renumbered(_frame(), {1: 5})]
+    out, notes = recall_static(frame, earlier)
+    assert {i.instance_id: i.class_name for i in out.instances} == {7: "building", 3: "bus"}
+    assert len(notes) == 1 and "tree -> building" in notes[0]

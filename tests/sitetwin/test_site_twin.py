@@ -137,7 +137,8 @@ def test_completion_and_the_ue_body_on_a_site_twin(tiny_ds):
     twin = twin_for_sample_with_site(tiny_ds, 2, site, meshing=meshing)
     names = [o.name for o in twin.objects]
     assert len(names) == len(set(names))
-    assert sum(bool(getattr(o, "ue_body", False)) for o in twin.objects) <= 1
+    assert twin.ue_seen  # the oracle sees the tiny scenario's UE in row 2
+    assert sum(bool(getattr(o, "ue_body", False)) for o in twin.objects) == 1
 
 
 def test_the_ue_and_its_car_on_a_site_twin_are_the_per_frame_twins(tiny_ds):
@@ -167,3 +168,63 @@ def test_the_ue_and_its_car_on_a_site_twin_are_the_per_frame_twins(tiny_ds):
     (same,) = [o for o in want.objects if o.ue_body]
     np.testing.assert_array_equal(body.mesh.vertices_m, same.mesh.vertices_m)
     assert got.info["completion"]["ue_body"]["axis_rule"] == "gps"
+
+
+#: Classes of the static objects whose recovery the noisy site twin is scored on.
+_STATIC_CLASSES = ("building", "tree", "pole", "sign")
+
+
+def _true_static_objects(ds, rows):
+    """The true static objects over the view: (H, W) true id (0: none) and id -> class, from the
+    oracle frames (a static object covers the same pixels in every frame it is not hidden in)."""
+    truth, classes = None, {}
+    for per in perceive_rows(ds, rows, "oracle"):
+        truth = np.zeros(per.shape, np.int64) if truth is None else truth
+        for inst in per.instances:
+            if inst.class_name in _STATIC_CLASSES:
+                truth[per.instance_id == inst.instance_id] = inst.instance_id
+                classes[inst.instance_id] = inst.class_name
+    return truth, classes
+
+
+def _covered_share(static, truth, classes) -> float:
+    """Share of the true static objects' pixels covered by the fused instance that matches the
+    object (mask IoU >= 0.5: the PASCAL VOC criterion; never by id) with the object's class."""
+    from meshtwin.classes import CLASS_IDS
+
+    covered = 0
+    for k, cls in classes.items():
+        mask = truth == k
+        ids = np.unique(static.instance_id[mask])
+        ious = {
+            int(i): (mask & (static.instance_id == i)).sum()
+            / (mask | (static.instance_id == i)).sum()
+            for i in ids
+            if i > 0
+        }
+        best = max(ious, key=ious.get, default=None)
+        if best is not None and ious[best] >= 0.5:
+            hit = mask & (static.instance_id == best) & (static.class_id == CLASS_IDS[cls])
+            covered += int(hit.sum())
+    return covered / max(int(np.isin(truth, list(classes)).sum()), 1)
+
+
+def test_a_site_twin_from_noisy_frames_is_closer_to_the_true_static_scene(tiny_ds):
+    """The noisy backend renumbers its instances in every frame, so the site twin associates them
+    by mask overlap and range: fused over the tiny dataset's frames, it covers more of the true
+    static objects with a correctly classed instance than the site twin of any one frame does
+    on average (misses, confusions and occluding vehicles differ from frame to frame)."""
+    from meshtwin.sitetwin import fuse_frames
+
+    rows = [int(r) for r in np.argsort(tiny_ds.index)]
+    truth, classes = _true_static_objects(tiny_ds, rows)
+    assert len(classes) >= 3
+    single, fused = [], []
+    for seed in range(6):
+        st = site_twin_for_dataset(tiny_ds, rows, "noisy", "harsh", seed)
+        assert st.provenance["fusion"]["instances"] == "associate"
+        fused.append(_covered_share(st.static, truth, classes))
+        for per in perceive_rows(tiny_ds, rows, "noisy", "harsh", seed):
+            single.append(_covered_share(fuse_frames([per], tiny_ds.site.camera), truth, classes))
+    assert np.mean(fused) > np.mean(single) + 0.02, (fused, single)
+    assert np.mean(fused) > 0.8

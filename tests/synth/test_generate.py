@@ -8,6 +8,7 @@ import pytest
 from meshtwin._paths import canonical_path_order
 from meshtwin.beams import l2_codebook, steering_vector
 from meshtwin.camera import BSPose
+from meshtwin.constants import GPS_RECEIVER_SIGMA_M
 from meshtwin.data import read_scenario
 from meshtwin.gps import latlon_to_enu
 from meshtwin.parallel import ClusterConfig
@@ -22,7 +23,9 @@ def test_written_dataset_reads_back(tiny_dataset, tiny_file):
     ds = read_scenario(tiny_dataset)
     assert len(ds) == 3
     assert ds.site.name == "tiny" and ds.site.camera.intrinsics.width_px == 240
-    assert ds.site.ue_gps_sigma_m == s.ue.gps_noise_m  # the receiver's accuracy, for the twin
+    # the receiver's specification (its class's datasheet figure), not the noise it draws
+    assert ds.site.ue_gps_sigma_m == GPS_RECEIVER_SIGMA_M[s.ue.gps_receiver] == 0.5
+    assert s.ue.gps_noise_m == 0.1
     np.testing.assert_array_equal(ds.index, [1, 2, 3])
     assert np.all(np.isfinite(ds.powers)) and ds.powers.shape == (3, 64)
     # the label is the argmax of the written powers (0-based inside, 1-based in the CSV)
