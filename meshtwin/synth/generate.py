@@ -496,6 +496,9 @@ def generate_scenario(
 
     root = Path(root)
     fingerprint.check_folder(root, scenario)  # another scenario's folder: refused, untouched
+    # the world and its passes, before any file: a scenario whose world fails (a broken XML
+    # file, a BS outside it) leaves no fingerprinted folder that would refuse the fixed rerun
+    pass_plans_cached(scenario)
     writer = DeepSenseWriter(
         root, scenario.name, site_for(scenario), jpeg_quality=min(scenario.image.jpeg_quality, 95)
     )

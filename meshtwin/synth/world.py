@@ -376,6 +376,7 @@ def xml_world(spec: XMLWorld, heading_deg: float, scenario_dir: Path) -> StaticW
                 f"{', '.join(sorted(set(ITU_MATERIAL_MAP.values())))}"
             )
         objects.append(SceneObject(scene_names[k], vertices - offset, faces, cls, mat, k + 1))
+    _check_bs_inside(objects, spec, path)
     lanes = np.asarray(spec.lanes_m, dtype=np.float64)
     return StaticWorld(
         objects=tuple(objects),
@@ -386,6 +387,29 @@ def xml_world(spec: XMLWorld, heading_deg: float, scenario_dir: Path) -> StaticW
         lamps_m=np.zeros((0, 3)),
         heading_deg=float(heading_deg),
     )
+
+
+#: The BS of an XML world must stand within this distance [m] of the world's footprint (its
+#: objects' horizontal bounding box): farther, its camera and array see none of the world, which
+#: was a misplaced ``world.bs_position_m``, not a scene.
+BS_MAX_OUTSIDE_XML_M = 100.0
+
+
+def _check_bs_inside(objects: list, spec: XMLWorld, path: Path) -> None:
+    """Refuse an XML world whose BS (the origin after the shift) lies far outside it."""
+    if not objects:
+        raise ScenarioError(f"{path}: the XML scene has no objects")
+    lo = np.min([o.vertices_m[:, :2].min(axis=0) for o in objects], axis=0)
+    hi = np.max([o.vertices_m[:, :2].max(axis=0) for o in objects], axis=0)
+    outside = float(np.linalg.norm(np.maximum(np.maximum(lo, -hi), 0.0)))
+    if outside > BS_MAX_OUTSIDE_XML_M:
+        (e0, n0), (e1, n1) = lo + spec.bs_position_m, hi + spec.bs_position_m
+        raise ScenarioError(
+            f"world.bs_position_m: the BS at {list(spec.bs_position_m)} lies {outside:.0f} m "
+            f"outside the XML scene {path.name} (its objects span east {e0:.0f}..{e1:.0f} m, "
+            f"north {n0:.0f}..{n1:.0f} m); expected a position within "
+            f"{BS_MAX_OUTSIDE_XML_M:g} m of it"
+        )
 
 
 def resolve_xml_path(path: str, scenario_dir: Path) -> Path:

@@ -312,3 +312,29 @@ def test_given_dataset_rows_are_evaluated_exactly(tiny_dataset):
             FidelitySettings(**bad)
     with pytest.raises(FidelityError, match=r"must lie in \[0, 2\], got -1, 3"):
         ladder_context(tiny_dataset, FidelitySettings(dataset_rows=(3, -1)), log=lambda _: None)
+
+
+def _loss_vs_truth_db(record, tiny_ds, row_name):
+    """Mean over the ladder's samples of the noise-free power a row's top-1 beam loses against
+    the best beam of the TRUE world [dB] (a continuous score: the DBA of two samples moves in
+    large steps)."""
+    rows = [s["row"] for s in record["samples"]]
+    clean = np.array([s["noiseless_powers_mw"] for s in _sidecars(rows, tiny_ds)])
+    top1 = np.array([s["top3"][row_name][0] for s in record["samples"]])
+    return float(np.mean(10 * np.log10(clean.max(axis=1) / clean[np.arange(len(rows)), top1])))
+
+
+def test_the_ladder_orders_its_rows_as_their_information(ladder, tiny_ds):
+    """Better information never ranks worse on the same samples: the ceiling loses nothing
+    against the truth, the oracle's twins no more than the noisy perception's, per frame and on
+    a site twin. (On the tiny scene every twin row finds the true best beam today, so this
+    guards against an inversion -- a broken oracle or site row -- rather than measuring a gap;
+    GPS-LoS from the raw fix loses 0.03 dB there.)"""
+    record = json.loads((ladder / "fidelity.json").read_text())
+    loss = {r["name"]: _loss_vs_truth_db(record, tiny_ds, r["name"]) for r in record["rows"]}
+    assert loss["ceiling"] == 0.0
+    tol = 1e-9
+    assert loss["oracle+amodal+ue_body+ue_image"] <= loss["noisy_mild+all"] + tol, loss
+    assert loss["oracle+site+amodal+ue_body+ue_image"] <= loss["noisy_mild+site+all"] + tol, loss
+    assert loss["oracle"] <= loss["noisy_mild"] + tol, loss
+    assert all(v >= 0.0 for v in loss.values())

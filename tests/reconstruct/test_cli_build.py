@@ -188,3 +188,34 @@ def test_a_glitched_gps_fix_is_rejected_and_said(tiny_dataset, tmp_path, capsys)
     ue_good = json.loads((good / "twin.json").read_text())["ue"]["position_m"]
     # the glitch moves the UE by the fit's own noise, not by a share of 1.1 km
     assert np.linalg.norm(np.subtract(d["ue"]["position_m"], ue_good)) < 3.0
+
+
+def test_the_cli_and_the_benchmark_build_a_sample_alike(tiny_dataset, tiny_ds, tmp_path):
+    """One seeding of a frame's perception (meshtwin.sample_twin.frame_seed): the sample, the
+    frames it recalls from, and so the twin, are the same from `meshtwin build --seed S` and
+    from the benchmark's seed S."""
+    from meshtwin.reconstruct.meshing import MeshingConfig
+    from meshtwin.workflows import build_and_save, perceive, sample_perception, twin_for_sample
+
+    for seed in (0, 3):
+        cli = perceive(dataset=tiny_dataset, index=3, perception="noisy", seed=seed).perception
+        bench = sample_perception(tiny_ds, 2, "noisy", "mild", seed)
+        np.testing.assert_array_equal(cli.depth_m, bench.depth_m)
+        np.testing.assert_array_equal(cli.instance_id, bench.instance_id)
+    other = sample_perception(tiny_ds, 2, "noisy", "mild", 1)
+    assert not np.array_equal(other.depth_m, bench.depth_m)  # another seed, another draw
+    meshing = MeshingConfig(completion="amodal", ue_body=True, ue_from_image=True)
+    inputs = perceive(
+        dataset=tiny_dataset,
+        index=3,
+        perception="noisy",
+        seed=3,
+        recall_frames=2,
+        gps_track_fixes=15,
+    )
+    cli_twin = build_and_save(inputs, tmp_path / "twin", meshing).twin
+    bench_twin = twin_for_sample(
+        tiny_ds, 2, "noisy", "mild", 3, meshing, recall_frames=2, gps_track_fixes=15
+    )
+    assert [o.name for o in cli_twin.objects] == [o.name for o in bench_twin.objects]
+    np.testing.assert_allclose(cli_twin.ue_position_m, bench_twin.ue_position_m, atol=1e-9)

@@ -9,6 +9,7 @@ import sys
 import time
 
 import psutil
+import pytest
 
 
 def _files(root):
@@ -44,3 +45,38 @@ def test_a_killed_generation_reruns_to_the_uninterrupted_files(tiny_file, tmp_pa
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupted_generation_ends_in_one_line_and_resumes_to_the_same_files(
+    tiny_file, tmp_path, sig
+):
+    """SIGINT (Ctrl-C, or a scheduler's signal to the main process alone) and SIGTERM: exit
+    130 within seconds, one line on stderr besides the progress bar, and a rerun that completes
+    the folder exactly as an uninterrupted run writes it."""
+    argv = [sys.executable, "-m", "meshtwin", "synth", str(tiny_file), "--samples", "6"]
+    argv += ["--workers", "1"]
+    whole, part = tmp_path / "whole", tmp_path / "part"
+    subprocess.run([*argv, "--out", str(whole)], check=True, capture_output=True)
+    proc = subprocess.Popen(
+        [*argv, "--out", str(part)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        deadline = time.monotonic() + 120
+        records = part / ".records"
+        while time.monotonic() < deadline and not (records.is_dir() and any(records.iterdir())):
+            assert proc.poll() is None, "synth ended before its first sample"
+            time.sleep(0.1)
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 130, err
+    lines = [ln for ln in err.replace("\r", "\n").splitlines() if ln.startswith("meshtwin")]
+    assert len(lines) == 1 and "interrupted" in lines[0], err
+    assert "Traceback" not in err
+    assert not (part / ".meshtwin.lock").exists()
+    subprocess.run([*argv, "--out", str(part)], check=True, capture_output=True)
+    assert _files(part) == _files(whole)

@@ -123,3 +123,24 @@ def test_missing_xml_file_is_named(tmp_path):
         build_static_world(_xml_scenario(tmp_path / "nope.xml"))
     with pytest.raises(ValueError, match="unknown built-in Sionna scene 'atlantis'"):
         build_static_world(_xml_scenario("builtin:atlantis"))
+
+
+def test_an_xml_world_whose_bs_lies_far_outside_it_is_refused():
+    from meshtwin.synth.scenario import ScenarioError
+
+    far = _xml_scenario("builtin:simple_street_canyon", bs_position_m=[5000.0, -8.0])
+    with pytest.raises(ScenarioError, match=r"world\.bs_position_m: the BS .* lies \d+ m outside"):
+        build_static_world(far)
+    near = _xml_scenario("builtin:simple_street_canyon", bs_position_m=[0.0, -8.0])
+    assert build_static_world(near).objects  # inside: accepted
+
+
+def test_a_failed_world_leaves_no_folder_that_blocks_the_fixed_rerun(tmp_path):
+    from meshtwin.parallel import ClusterConfig
+    from meshtwin.synth.generate import generate_scenario
+    from meshtwin.synth.scenario import ScenarioError
+
+    far = _xml_scenario("builtin:simple_street_canyon", bs_position_m=[5000.0, -8.0])
+    with pytest.raises(ScenarioError):
+        generate_scenario(far, tmp_path / "out", cluster=ClusterConfig(workers=1))
+    assert not (tmp_path / "out").exists()  # nothing written, nothing fingerprinted
