@@ -172,8 +172,9 @@ def lock_out(out: str | os.PathLike[str]) -> Iterator[Path]:
     """Hold an exclusive lock on ``--out`` while a command writes into it: two runs started
     together into one folder (``synth --seed 1`` and ``--seed 2``) would otherwise both succeed
     while one's samples overwrite the other's. The folder is created; the lock file
-    (:data:`LOCK_FILE`, holding this process's pid) is removed when the block ends; a stale one
-    that no process holds (after a kill) is taken over.
+    (:data:`LOCK_FILE`, holding this process's pid) is removed when the block ends, and so is
+    the folder if this call created it and nothing was written into it; a stale lock file that
+    no process holds (after a kill) is taken over.
 
     Raises
     ------
@@ -183,6 +184,7 @@ def lock_out(out: str | os.PathLike[str]) -> Iterator[Path]:
     import fcntl
 
     folder = Path(out)
+    created = not folder.exists()
     folder.mkdir(parents=True, exist_ok=True)
     fh = open(folder / LOCK_FILE, "a+")
     locked = False
@@ -207,3 +209,6 @@ def lock_out(out: str | os.PathLike[str]) -> Iterator[Path]:
             with contextlib.suppress(OSError):
                 (folder / LOCK_FILE).unlink()
         fh.close()  # releases the lock
+        if created:  # a run that failed before writing anything leaves no folder either
+            with contextlib.suppress(OSError):
+                folder.rmdir()  # only if empty

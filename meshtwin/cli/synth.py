@@ -70,7 +70,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 def run(args: argparse.Namespace) -> int:
     """Load the scenario with the overrides given, and generate it with a progress bar."""
     from meshtwin.synth.fingerprint import check_folder
-    from meshtwin.synth.generate import generate_scenario
+    from meshtwin.synth.generate import generate_scenario, pass_plans_cached
     from meshtwin.synth.scenario import load_scenario
 
     overrides = {
@@ -86,6 +86,7 @@ def run(args: argparse.Namespace) -> int:
         scenario = scenario.with_overrides(**changes)
     check_out(args.out, "synth", force=args.force)
     check_folder(args.out, scenario)  # another dataset's folder: refused before any output
+    pass_plans_cached(scenario)  # a world that cannot be built: refused before any output
     print(
         f"meshtwin synth: {scenario.name}: {scenario.num_samples} samples at "
         f"{scenario.image.width_px}x{scenario.image.height_px} -> {args.out}"

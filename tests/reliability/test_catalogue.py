@@ -174,6 +174,49 @@ def _simulate(twin: Path, *extra: str) -> list[str]:
     return ["simulate", str(twin), *extra]
 
 
+def _edit_twin(tmp: Path, src: Inputs, edit: Callable[[dict], None]) -> Path:
+    """A copy of the twin whose ``twin.json`` ``edit`` changed in place."""
+
+    def change(folder: Path) -> None:
+        d = json.loads((folder / "twin.json").read_text())
+        edit(d)
+        (folder / "twin.json").write_text(json.dumps(d))
+
+    return _twin(tmp, src, change)
+
+
+def _first_reflector(d: dict) -> dict:
+    return next(o for o in d["objects"] if o["reflector"] is not None)["reflector"]
+
+
+def _set(mapping: dict, key: str, value) -> None:
+    mapping[key] = value
+
+
+def _photo_build(src: Inputs) -> list[str]:
+    image = src.dataset / "unit1" / "camera_data" / "image_1.jpg"
+    site = src.dataset / "site.json"
+    return ["build", "--image", str(image), "--ue-gps", "33.4201,-111.9298", "--site", str(site)]
+
+
+def _a_folder_of_mine(tmp: Path) -> Path:
+    mine = tmp / "mine"
+    mine.mkdir()
+    (mine / "top.png").write_bytes(b"my own picture")
+    (mine / "notes.txt").write_text("mine")
+    return mine
+
+
+def _xml_far_scenario(tmp: Path) -> Path:
+    world = {
+        "kind": "xml",
+        "path": "builtin:simple_street_canyon",
+        "lanes_m": [8.0],
+        "bs_position_m": [5000.0, -8.0],
+    }
+    return _scenario(tmp, {**TINY, "ue": {"lanes": [0]}, "world": world})
+
+
 OTHER_SCENARIO = {**TINY, "name": "other"}
 
 CASES = [
@@ -600,6 +643,252 @@ CASES = [
         lambda t, s: [*_synth(s.scenario), "--samples", "0"],
         ("--samples", "expected an integer >= 1"),
     ),
+    # --- options that do not apply are refused, not ignored (issue 34) ----------------------------
+    Case(
+        "build-ue-gps-with-a-dataset-sample",
+        "build",
+        lambda t, s: [*_build(s.dataset), "--ue-gps", "40.0,-100.0"],
+        ("--ue-gps is the fix of an --image",),
+    ),
+    Case(
+        "build-noise-with-the-oracle",
+        "build",
+        lambda t, s: [*_build(s.dataset), "--noise", "harsh"],
+        ("--noise applies to --perception noisy, not to oracle",),
+    ),
+    Case(
+        "build-seed-with-the-oracle",
+        "build",
+        lambda t, s: [*_build(s.dataset), "--seed", "3"],
+        ("--seed seeds the noisy backend",),
+    ),
+    Case(
+        "build-depth-model-with-the-oracle",
+        "build",
+        lambda t, s: [*_build(s.dataset), "--depth-model", "m.onnx"],
+        ("--depth-model is a model of --perception onnx",),
+    ),
+    Case(
+        "build-detector-with-noisy",
+        "build",
+        lambda t, s: [*_build(s.dataset), "--perception", "noisy", "--detector", "d.onnx"],
+        ("--detector is a model of --perception onnx, not of noisy",),
+    ),
+    Case(
+        "build-segmenter-with-noisy",
+        "build",
+        lambda t, s: [*_build(s.dataset), "--perception", "noisy", "--segmenter", "a,b"],
+        ("--segmenter is a model of --perception onnx",),
+    ),
+    Case(
+        "build-semantic-with-the-oracle",
+        "build",
+        lambda t, s: [*_build(s.dataset), "--semantic", "s.onnx"],
+        ("--semantic is a model of --perception onnx",),
+    ),
+    Case(
+        "build-index-with-a-photo",
+        "build",
+        lambda t, s: [*_photo_build(s), "--index", "2"],
+        ("--index picks a sample of DATASET_DIR",),
+    ),
+    Case(
+        "build-noise-with-a-photo",
+        "build",
+        lambda t, s: [*_photo_build(s), "--noise", "mild"],
+        ("--noise applies to --perception noisy, not to onnx",),
+    ),
+    Case(
+        "build-seed-with-a-photo",
+        "build",
+        lambda t, s: [*_photo_build(s), "--seed", "1"],
+        ("--perception onnx has no noise to seed",),
+    ),
+    Case(
+        "build-site-noise-with-the-oracle",
+        "build-site",
+        lambda t, s: ["build-site", str(s.dataset), "--noise", "mild"],
+        ("--noise applies to --perception noisy",),
+    ),
+    Case(
+        "build-site-seed-with-the-oracle",
+        "build-site",
+        lambda t, s: ["build-site", str(s.dataset), "--seed", "2"],
+        ("--seed seeds the noisy backend",),
+    ),
+    Case(
+        "adapt-noise-with-the-oracle",
+        "adapt",
+        lambda t, s: ["adapt", str(s.dataset), "--calibration", "2", "--noise", "harsh"],
+        ("--noise applies to --perception noisy",),
+    ),
+    # --- where the work runs ----------------------------------------------------------------------
+    Case(
+        "synth-more-workers-than-the-machine-holds",
+        "synth",
+        lambda t, s: [*_synth(s.scenario)[:-2], "--workers", "100000"],
+        ("workers: 100000 worker processes do not fit this machine",),
+    ),
+    Case(
+        "synth-scheduler-unknown-scheme",
+        "synth",
+        lambda t, s: [*_synth(s.scenario)[:-2], "--scheduler", "garbage://x:y"],
+        ("scheduler: expected an address such as tcp://host:8786",),
+    ),
+    Case(
+        "synth-scheduler-no-host",
+        "synth",
+        lambda t, s: [*_synth(s.scenario)[:-2], "--scheduler", "tcp://"],
+        ("scheduler: expected an address",),
+    ),
+    Case(
+        "demo-more-workers-than-the-machine-holds",
+        "demo",
+        lambda t, s: ["demo", "--workers", "100000"],
+        ("do not fit this machine",),
+    ),
+    Case(
+        "demo-scheduler-unknown-scheme",
+        "demo",
+        lambda t, s: ["demo", "--scheduler", "udp://host:1"],
+        ("scheduler: expected an address",),
+    ),
+    Case(
+        "demo-into-an-unrelated-folder",
+        "demo",
+        lambda t, s: ["demo", "--out", str(_a_folder_of_mine(t))],
+        ("not the output of 'meshtwin demo'",),
+    ),
+    Case(
+        "synth-xml-world-with-the-bs-far-outside",
+        "synth",
+        lambda t, s: _synth(_xml_far_scenario(t)),
+        ("world.bs_position_m", "outside the XML scene"),
+    ),
+    # --- view: its numbers and its --out ----------------------------------------------------------
+    Case(
+        "view-negative-margin",
+        "view",
+        lambda t, s: ["view", str(s.twin), "--margin", "-1"],
+        ("--margin", "expected a finite number >= 0"),
+    ),
+    Case(
+        "view-nan-margin",
+        "view",
+        lambda t, s: ["view", str(s.twin), "--margin", "nan"],
+        ("--margin", "expected a finite number >= 0"),
+    ),
+    Case(
+        "view-infinite-margin",
+        "view",
+        lambda t, s: ["view", str(s.twin), "--margin", "inf"],
+        ("--margin", "expected a finite number >= 0"),
+    ),
+    Case(
+        "view-negative-paths",
+        "view",
+        lambda t, s: ["view", str(s.twin), "--paths", "-2"],
+        ("--paths", "expected an integer >= 0"),
+    ),
+    Case(
+        "view-into-an-unrelated-folder",
+        "view",
+        lambda t, s: ["view", str(s.twin), "--out", str(_a_folder_of_mine(t))],
+        ("not the output of 'meshtwin view'",),
+    ),
+    Case(
+        "view-into-a-twin-folder",
+        "view",
+        lambda t, s: ["view", str(s.twin), "--out", str(_twin(t, s, lambda _: None))],
+        ("not the output of 'meshtwin view'",),
+    ),
+    # --- twin.json values -------------------------------------------------------------------------
+    Case(
+        "reflector-position-nan",
+        "simulate",
+        lambda t, s: _simulate(
+            _edit_twin(t, s, lambda d: _set(_first_reflector(d), "position_m", [None, 1.0, 2.0]))
+        ),
+        ("twin.json", "position_m: expected 3 finite"),
+    ),
+    Case(
+        "reflector-position-two-coordinates",
+        "simulate",
+        lambda t, s: _simulate(
+            _edit_twin(t, s, lambda d: _set(_first_reflector(d), "position_m", [1.0, 2.0]))
+        ),
+        ("twin.json", "position_m: expected 3 finite"),
+    ),
+    Case(
+        "reflector-reflectance-negative",
+        "simulate",
+        lambda t, s: _simulate(
+            _edit_twin(t, s, lambda d: _set(_first_reflector(d), "reflectance", -0.5))
+        ),
+        ("twin.json", "reflectance: expected a finite value >= 0"),
+    ),
+    Case(
+        "reflector-reflectance-infinite",
+        "simulate",
+        lambda t, s: _simulate(
+            _edit_twin(t, s, lambda d: _set(_first_reflector(d), "reflectance", 1e999))
+        ),
+        ("twin.json", "reflectance: expected a finite value >= 0"),
+    ),
+    Case(
+        "reflector-azimuth-nan",
+        "simulate",
+        lambda t, s: _simulate(
+            _edit_twin(t, s, lambda d: _set(_first_reflector(d), "azimuth_deg", float("nan")))
+        ),
+        ("twin.json", "azimuth_deg: expected a finite angle"),
+    ),
+    Case(
+        "ue-position-partly-nan",
+        "simulate",
+        lambda t, s: _simulate(
+            _edit_twin(t, s, lambda d: _set(d["ue"], "position_m", [1.0, float("nan"), 1.6]))
+        ),
+        ("twin.json", "ue.position_m: expected 3 finite"),
+    ),
+    Case(
+        "ue-position-at-the-bs",
+        "simulate",
+        lambda t, s: _simulate(
+            _edit_twin(t, s, lambda d: _set(d["ue"], "position_m", list(d["bs"]["position_m"])))
+        ),
+        ("the UE must not be at the BS",),
+    ),
+    Case(
+        "reflector-in-view-nan",
+        "view",
+        lambda t, s: [
+            "view",
+            str(_edit_twin(t, s, lambda d: _set(_first_reflector(d), "reflectance", -1.0))),
+        ],
+        ("twin.json", "reflectance: expected a finite value >= 0"),
+    ),
+    Case(
+        "synth-xml-world-missing",
+        "synth",
+        lambda t, s: _synth(
+            _scenario(
+                t,
+                {
+                    **TINY,
+                    "ue": {"lanes": [0]},
+                    "world": {"kind": "xml", "path": "missing.xml", "lanes_m": [8.0]},
+                },
+            )
+        ),
+        ("world.path", "does not exist"),
+    ),
+    Case(
+        "view-sim-missing",
+        "view",
+        lambda t, s: ["view", str(s.twin), "--sim", str(t / "nope")],
+        ("not a simulation folder",),
+    ),
 ]
 
 
@@ -667,8 +956,8 @@ def test_an_unwritable_or_file_out_is_refused_before_any_work(
 
 
 def test_the_catalogue_is_large():
-    """The issue asks for at least 60 hostile inputs across the commands and readers."""
+    """The issues ask for at least 60, then 100 hostile inputs across the commands."""
     commands = {c.command for c in CASES}
-    assert {"synth", "build", "build-site", "simulate", "view", "adapt"} <= commands
+    assert {"synth", "build", "build-site", "simulate", "view", "adapt", "demo"} <= commands
     assert len({c.id for c in CASES}) == len(CASES)
-    assert len(CASES) + 5 * 4 >= 60  # the cases, and the four --out cases of five commands
+    assert len(CASES) >= 100
