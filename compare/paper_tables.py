@@ -22,6 +22,7 @@ from tqdm import tqdm
 from meshtwin.benchmark import BenchmarkConfig, method_names, run_benchmark, scenario_files
 from meshtwin.benchmark.protocol import SCENARIO_SETS
 from meshtwin.cli._common import (
+    caused_by_interrupt,
     cluster_config,
     cluster_options,
     resume_option,
@@ -35,6 +36,14 @@ from meshtwin.constants import MEASUREMENT_SUBCARRIERS
 def _size(text: str) -> tuple[int, int]:
     w, h = (int(v) for v in text.lower().split("x"))
     return w, h
+
+
+def _interrupted() -> int:
+    print(
+        "paper_tables: interrupted; what was finished is kept, and the same command resumes",
+        file=sys.stderr,
+    )
+    return 130
 
 
 def main(argv=None) -> int:
@@ -157,15 +166,15 @@ def main(argv=None) -> int:
                 progress=lambda it, **kw: tqdm(it, leave=False, **kw),
                 marker=RUN_MARKERS["paper_tables"],
             )
-    except KeyboardInterrupt:
-        print(
-            "paper_tables: interrupted; what was finished is kept, and the same command resumes",
-            file=sys.stderr,
-        )
-        return 130
-    except (ValueError, OSError) as err:
+    except Exception as err:
+        if not (caused_by_interrupt(err) or isinstance(err, (ValueError, OSError))):
+            raise
+        if caused_by_interrupt(err):
+            return _interrupted()
         print(f"paper_tables: {err}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        return _interrupted()
     print(f"paper_tables: done in {time.perf_counter() - t0:.0f} s; {a.out}/report.md")
     return 0
 

@@ -17,7 +17,12 @@ from collections.abc import Sequence
 
 import meshtwin
 from meshtwin.cli import adapt, build, build_site, demo, selfcheck, simulate, synth, view
-from meshtwin.cli._common import HelpFormatter, OneLineErrorParser, sigterm_as_interrupt
+from meshtwin.cli._common import (
+    HelpFormatter,
+    OneLineErrorParser,
+    caused_by_interrupt,
+    sigterm_as_interrupt,
+)
 
 __all__ = ["COMMANDS", "build_parser", "main"]
 
@@ -88,6 +93,14 @@ def _one_line(err: BaseException) -> str:
     return "; ".join(part.strip() for part in text.splitlines() if part.strip())
 
 
+def _interrupted(command: str) -> int:
+    print(
+        f"meshtwin {command}: interrupted; what was finished is kept, and the same command resumes",
+        file=sys.stderr,
+    )
+    return 130
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line.
 
@@ -114,17 +127,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         with sigterm_as_interrupt():
             return int(args.func(args))
+    except Exception as err:
+        if args.debug or not (caused_by_interrupt(err) or isinstance(err, _input_error_types())):
+            raise
+        if caused_by_interrupt(err):
+            return _interrupted(args.command)
+        print(f"meshtwin {args.command}: {_one_line(err)}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         if args.debug:
             raise
-        print(
-            f"meshtwin {args.command}: interrupted; what was finished is kept, and the same "
-            "command resumes",
-            file=sys.stderr,
-        )
-        return 130
-    except _input_error_types() as err:
-        if args.debug:
-            raise
-        print(f"meshtwin {args.command}: {_one_line(err)}", file=sys.stderr)
-        return 2
+        return _interrupted(args.command)

@@ -421,6 +421,19 @@ def sigterm_as_interrupt() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
+def caused_by_interrupt(err: BaseException) -> bool:
+    """Whether ``err`` is, or was raised because of, a KeyboardInterrupt: Dr.Jit re-raises an
+    interrupt that lands inside a traced loop as ``RuntimeError("dr.while_loop(): encountered
+    an exception")`` with the KeyboardInterrupt as its cause."""
+    seen = set()
+    while err is not None and id(err) not in seen:
+        if isinstance(err, KeyboardInterrupt):
+            return True
+        seen.add(id(err))
+        err = err.__cause__ or err.__context__
+    return False
+
+
 class _RateBar:
     """A tqdm bar whose postfix is the rate in samples per minute, measured from the first
     update on (so neither samples skipped on resume nor the cluster's start-up count)."""

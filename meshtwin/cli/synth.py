@@ -7,6 +7,7 @@ import sys
 
 from meshtwin.cli._common import (
     HelpFormatter,
+    caused_by_interrupt,
     cluster_config,
     cluster_options,
     out_option,
@@ -67,6 +68,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     return p
 
 
+def _interrupted() -> int:
+    print(
+        "meshtwin synth: interrupted; finished samples are kept, rerun to resume", file=sys.stderr
+    )
+    return 130
+
+
 def run(args: argparse.Namespace) -> int:
     """Load the scenario with the overrides given, and generate it with a progress bar."""
     from meshtwin.synth.fingerprint import check_folder
@@ -97,12 +105,12 @@ def run(args: argparse.Namespace) -> int:
             summary = generate_scenario(
                 scenario, args.out, cluster=cluster, progress=bar.update, log=bar.write
             )
+    except Exception as err:
+        if not caused_by_interrupt(err):
+            raise
+        return _interrupted()
     except KeyboardInterrupt:
-        print(
-            "meshtwin synth: interrupted; finished samples are kept, rerun to resume",
-            file=sys.stderr,
-        )
-        return 130
+        return _interrupted()
     t = summary["mean_timings_s_per_sample"]
     print(
         f"meshtwin synth: wrote {summary['written']} samples, skipped {summary['skipped']} "

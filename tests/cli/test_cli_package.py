@@ -126,3 +126,31 @@ def test_typed_library_functions(tiny_dataset, tmp_path):
     assert d["best_l2_beam"] == int(np.argmax(run.result.l2_powers)) and run.flags == ()
     with pytest.raises(ValueError, match="more samples than the dataset's 3"):
         fit_adaptation(tiny_dataset, tmp_path / "ad", calibration=9)
+
+
+def test_an_interrupt_inside_the_ray_tracer_is_an_interrupt(
+    tiny_file, tmp_path, capsys, monkeypatch
+):
+    """Dr.Jit re-raises a Ctrl-C that lands in a traced loop as a RuntimeError caused by the
+    KeyboardInterrupt; it ends like any interrupt: one line, exit 130."""
+    from meshtwin.cli._common import caused_by_interrupt
+
+    def interrupted(*_, **__):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as err:
+            raise RuntimeError("dr.while_loop(): encountered an exception (see above).") from err
+
+    monkeypatch.setattr("meshtwin.synth.generate.generate_scenario", interrupted)
+    assert main(["synth", str(tiny_file), "--out", str(tmp_path / "o"), "--workers", "1"]) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert [ln for ln in err if ln.startswith("meshtwin")] == [
+        "meshtwin synth: interrupted; finished samples are kept, rerun to resume"
+    ]
+    assert not caused_by_interrupt(RuntimeError("a bug"))
+    with pytest.raises(RuntimeError, match="a bug"):  # any other error stays a bug
+        monkeypatch.setattr(
+            "meshtwin.synth.generate.generate_scenario",
+            lambda *a, **k: (_ for _ in ()).throw(RuntimeError("a bug")),
+        )
+        main(["synth", str(tiny_file), "--out", str(tmp_path / "o2"), "--workers", "1"])
