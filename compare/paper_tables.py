@@ -62,7 +62,8 @@ def main(argv=None) -> int:
         dest="scenario_set",
         choices=list(SCENARIO_SETS),
         default="default",
-        help="shipped scenario set (default: scenes/; harsh: scenes/harsh/)",
+        help="shipped scenario set (default: scenes/; harsh: scenes/harsh/; uniform: "
+        "scenes/uniform/, the default scenarios without their world variety)",
     )
     p.add_argument("--scenarios", nargs="+", default=None, help="scenario files (instead of --set)")
     p.add_argument(
@@ -112,7 +113,7 @@ def main(argv=None) -> int:
         type=int,
         default=None,
         help="frequencies the mesh mode averages beam powers over (default: 32 for the default "
-        "set's wideband receiver, 1 for the harsh set's narrowband one)",
+        "and uniform sets' wideband receiver, 1 for the harsh set's narrowband one)",
     )
     p.add_argument(
         "--mesh-combining",
@@ -145,7 +146,7 @@ def main(argv=None) -> int:
         ground_truth_max_depth=a.ground_truth_depth,
         mesh_samples_per_src=a.mesh_rays,
         mesh_subcarriers=a.mesh_subcarriers
-        or (MEASUREMENT_SUBCARRIERS if a.scenario_set == "default" else 1),
+        or (MEASUREMENT_SUBCARRIERS if a.scenario_set != "harsh" else 1),
         mesh_combining=a.mesh_combining,
         material_samples=a.material_samples,
         material_iterations=a.material_iterations,

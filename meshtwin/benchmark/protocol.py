@@ -252,7 +252,10 @@ class BenchmarkConfig:
 
 
 #: Shipped scenario sets: folder under ``scenes/`` (``""`` is ``scenes/`` itself).
-SCENARIO_SETS = {"default": "", "harsh": "harsh"}
+#: ``uniform``: the default scenarios without their world variety (every vehicle its class's one
+#: box, streets perpendicular to the boresight, the antenna over its car's middle), for the
+#: variety ablation.
+SCENARIO_SETS = {"default": "", "harsh": "harsh", "uniform": "uniform"}
 
 
 def scenario_files(scenario_set: str = "default") -> tuple[str, ...]:
@@ -303,7 +306,7 @@ def demo_config(scenario_set: str = "default") -> BenchmarkConfig:
         stride=DEMO_STRIDE,
         # the twin measures beam power as the set's receiver does: wideband in the default set,
         # at the carrier in the harsh set (its scenarios' radio.subcarriers is 1)
-        mesh_subcarriers=MEASUREMENT_SUBCARRIERS if scenario_set == "default" else 1,
+        mesh_subcarriers=MEASUREMENT_SUBCARRIERS if scenario_set != "harsh" else 1,
         image_size=(320, 180),
         calibration=30,
         seeds=2,

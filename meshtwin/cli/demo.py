@@ -57,8 +57,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         dest="scenario_set",
         choices=list(SCENARIO_SETS),
         default="default",
-        help="scenario set: default (scenes/, like the real DeepSense scenarios) or harsh "
-        "(scenes/harsh/, the first release's harder scenarios with the 3GPP codebook)",
+        help="scenario set: default (scenes/, like the real DeepSense scenarios), harsh "
+        "(scenes/harsh/, the first release's harder scenarios with the 3GPP codebook) or "
+        "uniform (scenes/uniform/, the default ones without their world variety)",
     )
     p.add_argument(
         "--all-methods",
