@@ -25,6 +25,7 @@ from meshtwin.cli._common import (
     caused_by_interrupt,
     cluster_config,
     cluster_options,
+    report_interrupt,
     resume_option,
     sigterm_as_interrupt,
     split_option,
@@ -36,14 +37,6 @@ from meshtwin.constants import MEASUREMENT_SUBCARRIERS
 def _size(text: str) -> tuple[int, int]:
     w, h = (int(v) for v in text.lower().split("x"))
     return w, h
-
-
-def _interrupted() -> int:
-    print(
-        "paper_tables: interrupted; what was finished is kept, and the same command resumes",
-        file=sys.stderr,
-    )
-    return 130
 
 
 def main(argv=None) -> int:
@@ -171,11 +164,11 @@ def main(argv=None) -> int:
         if not (caused_by_interrupt(err) or isinstance(err, (ValueError, OSError))):
             raise
         if caused_by_interrupt(err):
-            return _interrupted()
+            return report_interrupt("paper_tables")
         print(f"paper_tables: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        return _interrupted()
+        return report_interrupt("paper_tables")
     print(f"paper_tables: done in {time.perf_counter() - t0:.0f} s; {a.out}/report.md")
     return 0
 

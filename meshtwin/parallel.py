@@ -261,12 +261,40 @@ def open_cluster(
         try:
             client = Client(cluster, set_as_default=False)
             try:
+                client.register_plugin(_sigint_ignored())
                 log(f"dask: {config.describe()}; dashboard {client.dashboard_link}")
                 yield Cluster(config, client, max(1, default_workers() // config.num_workers))
             finally:
                 client.close()
         finally:
             cluster.close()
+
+
+def _ignore_sigint() -> None:
+    """In a LocalCluster's worker process: ignore SIGINT. A Ctrl-C in a terminal reaches the
+    whole process group; the main process alone handles it (it stops the cluster, and with
+    it every worker), where each worker would otherwise print its own KeyboardInterrupt
+    traceback. Only the main thread may set a handler; elsewhere nothing changes."""
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _sigint_ignored():
+    """A worker plugin that runs :func:`_ignore_sigint` in every worker, those that a nanny
+    restarts included (a plugin's ``setup`` runs on the worker's event loop, its main
+    thread)."""
+    from distributed import WorkerPlugin
+
+    class IgnoreSigint(WorkerPlugin):
+        name = "meshtwin-ignore-sigint"
+
+        def setup(self, worker) -> None:
+            _ignore_sigint()
+
+    return IgnoreSigint()
 
 
 def _worker_count(client) -> int:

@@ -97,6 +97,7 @@ def run_benchmark(
     with open_cluster(cfg.cluster_config(), log) as cluster:
         t0 = time.perf_counter()
         data = prepare_data(cfg, out, log, cluster=cluster)
+        _check_calibration_size(data, methods)
         realism = {s.name: scenario_realism(s.ds) for s in data.scenarios}
         timings["data"] = time.perf_counter() - t0
 
@@ -158,6 +159,22 @@ def run_benchmark(
     d = results.to_dict()
     write_report(d, out)
     return d
+
+
+def _check_calibration_size(data, methods) -> None:
+    """Refuse, before any twin is built, a run whose calibration set is too small for the
+    fits of its calibration-trained methods (they would fail only after the twin stage)."""
+    from meshtwin.adapt.linear import MIN_CALIBRATION_SAMPLES, CalibrationError
+
+    needs = [m.name for m in methods if m.trained_on == "calibration"]
+    have = len(data.cal_keys)
+    if needs and have < MIN_CALIBRATION_SAMPLES:
+        raise CalibrationError(
+            f"the calibration set holds {have} samples, and {', '.join(needs)} "
+            f"need{'s' if len(needs) == 1 else ''} at least "
+            f"{MIN_CALIBRATION_SAMPLES}: use more samples per scenario (--samples) or leave "
+            "those methods out"
+        )
 
 
 def _write_marker(path: Path) -> None:

@@ -21,6 +21,7 @@ from meshtwin.cli._common import (
     HelpFormatter,
     OneLineErrorParser,
     caused_by_interrupt,
+    report_interrupt,
     sigterm_as_interrupt,
 )
 
@@ -93,14 +94,6 @@ def _one_line(err: BaseException) -> str:
     return "; ".join(part.strip() for part in text.splitlines() if part.strip())
 
 
-def _interrupted(command: str) -> int:
-    print(
-        f"meshtwin {command}: interrupted; what was finished is kept, and the same command resumes",
-        file=sys.stderr,
-    )
-    return 130
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line.
 
@@ -131,10 +124,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.debug or not (caused_by_interrupt(err) or isinstance(err, _input_error_types())):
             raise
         if caused_by_interrupt(err):
-            return _interrupted(args.command)
+            return report_interrupt(f"meshtwin {args.command}")
         print(f"meshtwin {args.command}: {_one_line(err)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         if args.debug:
             raise
-        return _interrupted(args.command)
+        return report_interrupt(f"meshtwin {args.command}")

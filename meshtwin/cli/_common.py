@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import sys
 import textwrap
 import time
 from collections.abc import Iterator, Sequence
@@ -419,6 +420,17 @@ def sigterm_as_interrupt() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+#: Exit status of a run stopped by SIGINT or SIGTERM (128 + SIGINT, the shells' convention).
+EXIT_INTERRUPTED = 130
+
+
+def report_interrupt(prog: str, kept: str = "what was finished is kept") -> int:
+    """Print the one line that ends an interrupted run of ``prog`` (``"meshtwin demo"``) on
+    stderr and return :data:`EXIT_INTERRUPTED`; ``kept`` says what the rerun resumes from."""
+    print(f"{prog}: interrupted; {kept}, and the same command resumes", file=sys.stderr)
+    return EXIT_INTERRUPTED
 
 
 def caused_by_interrupt(err: BaseException) -> bool:

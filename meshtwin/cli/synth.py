@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import sys
 
 from meshtwin.cli._common import (
     HelpFormatter,
@@ -12,6 +11,7 @@ from meshtwin.cli._common import (
     cluster_options,
     out_option,
     progress_bar,
+    report_interrupt,
     samples_option,
     seed_option,
 )
@@ -68,13 +68,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     return p
 
 
-def _interrupted() -> int:
-    print(
-        "meshtwin synth: interrupted; finished samples are kept, rerun to resume", file=sys.stderr
-    )
-    return 130
-
-
 def run(args: argparse.Namespace) -> int:
     """Load the scenario with the overrides given, and generate it with a progress bar."""
     from meshtwin.synth.fingerprint import check_folder
@@ -108,9 +101,9 @@ def run(args: argparse.Namespace) -> int:
     except Exception as err:
         if not caused_by_interrupt(err):
             raise
-        return _interrupted()
+        return report_interrupt("meshtwin synth", "finished samples are kept")
     except KeyboardInterrupt:
-        return _interrupted()
+        return report_interrupt("meshtwin synth", "finished samples are kept")
     t = summary["mean_timings_s_per_sample"]
     print(
         f"meshtwin synth: wrote {summary['written']} samples, skipped {summary['skipped']} "
