@@ -33,12 +33,14 @@ __all__ = [
     "azimuth_deg",
     "camera_to_pixel",
     "depth_to_points",
+    "distort_division",
     "elevation_deg",
     "in_image",
     "pixel_centres",
     "pixel_to_ray",
     "rotation_bs_to_world",
     "rotation_camera_to_bs",
+    "undistort_division",
 ]
 
 
@@ -280,6 +282,81 @@ def in_image(uv_px: ArrayLike, intrinsics: CameraIntrinsics) -> NDArray:
             & (uv[..., 1] >= 0)
             & (uv[..., 1] < intrinsics.height_px)
         )
+
+
+# --- Lens distortion ---------------------------------------------------------------------------
+
+
+def _normalised(uv_px: ArrayLike, intrinsics: CameraIntrinsics) -> tuple[NDArray, NDArray]:
+    uv = np.asarray(uv_px, dtype=np.float64)
+    if uv.ndim == 0 or uv.shape[-1] != 2:
+        raise ValueError(f"expected pixel coordinates of shape (..., 2), got {np.shape(uv_px)}")
+    x = (uv[..., 0] - intrinsics.cx_px) / intrinsics.fx_px
+    y = (uv[..., 1] - intrinsics.cy_px) / intrinsics.fy_px
+    return x, y
+
+
+def _pixels(x: NDArray, y: NDArray, intrinsics: CameraIntrinsics) -> NDArray:
+    return np.stack(
+        [x * intrinsics.fx_px + intrinsics.cx_px, y * intrinsics.fy_px + intrinsics.cy_px], -1
+    )
+
+
+def undistort_division(
+    uv_px: ArrayLike, intrinsics: CameraIntrinsics, coefficient: float
+) -> NDArray:
+    """Ideal (pinhole) pixel coordinates of distorted ones, by the one-parameter division model.
+
+    With image coordinates normalised by the focal length about the principal point, a
+    distorted point x_d at radius r_d is the image of the ideal point
+    x_u = x_d / (1 + coefficient r_d^2) (Fitzgibbon, "Simultaneous linear estimation of
+    multiple view geometry and lens distortion", CVPR 2001). A negative coefficient is a barrel
+    distortion (the image's edges are pulled towards its centre); 0 is the pinhole camera.
+
+    Parameters
+    ----------
+    uv_px : array_like, shape (..., 2)
+        Distorted pixel coordinates (u, v) [px].
+    intrinsics : CameraIntrinsics
+    coefficient : float
+        The model's coefficient (dimensionless).
+
+    Returns
+    -------
+    ndarray, shape (..., 2)
+        Ideal pixel coordinates [px].
+    """
+    x, y = _normalised(uv_px, intrinsics)
+    scale = 1.0 / (1.0 + float(coefficient) * (x * x + y * y))
+    return _pixels(x * scale, y * scale, intrinsics)
+
+
+def distort_division(uv_px: ArrayLike, intrinsics: CameraIntrinsics, coefficient: float) -> NDArray:
+    """The inverse of :func:`undistort_division`: where the image of an ideal point lands.
+
+    Solves r_u = r_d / (1 + c r_d^2) for the distorted radius r_d (the root that tends to r_u
+    as c -> 0); NaN where no real root exists (beyond the distortion's fold, c r_u^2 > 1/4).
+
+    Parameters
+    ----------
+    uv_px : array_like, shape (..., 2)
+        Ideal (pinhole) pixel coordinates [px].
+    intrinsics : CameraIntrinsics
+    coefficient : float
+
+    Returns
+    -------
+    ndarray, shape (..., 2)
+        Distorted pixel coordinates [px].
+    """
+    x, y = _normalised(uv_px, intrinsics)
+    c = float(coefficient)
+    r2 = x * x + y * y
+    with np.errstate(invalid="ignore", divide="ignore"):
+        disc = 1.0 - 4.0 * c * r2
+        # r_d / r_u = (1 - sqrt(disc)) / (2 c r_u^2) = 2 / (1 + sqrt(disc)): 1 at c = 0
+        ratio = 2.0 / (1.0 + np.sqrt(disc))
+    return _pixels(x * ratio, y * ratio, intrinsics)
 
 
 # --- Rotations ----------------------------------------------------------------------------------

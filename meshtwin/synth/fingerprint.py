@@ -13,9 +13,10 @@ A folder written before fingerprints existed (``site.json`` but no ``fingerprint
 accepted, as before, and gets the fingerprint of the run that resumes it.
 
 Keys added to the scenario schema later (:data:`ADDED_KEYS`: the vehicle sizes, the street
-angle, the UE antenna's mount) are recorded only where they differ from the value that
-reproduces the generator before them: a folder generated before them still resumes under the
-same settings, and one generated under other settings of them is refused like any other.
+angle, the UE antenna's mount; :data:`ADDED_SECTIONS`: the deployment errors) are recorded
+only where they differ from the value that reproduces the generator before them: a folder
+generated before them still resumes under the same settings, and one generated under other
+settings of them is refused like any other.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from meshtwin._io import atomic_write, read_json
+from meshtwin.synth.deployment import DeploymentErrors
 from meshtwin.synth.scenario import Scenario
 
 __all__ = ["FINGERPRINT_FILE", "FINGERPRINT_FORMAT", "check_folder", "fingerprint", "record"]
@@ -51,6 +53,14 @@ ADDED_KEYS: dict[tuple[str, str], Any] = {
 }
 
 
+#: Scenario sections added after fingerprints existed -> the value (as JSON) that reproduces
+#: the earlier generator bit for bit (``errors``: no deployment error); at that value the
+#: section is left out.
+ADDED_SECTIONS: dict[str, Any] = {
+    "errors": json.loads(json.dumps(dataclasses.asdict(DeploymentErrors()))),
+}
+
+
 def fingerprint(scenario: Scenario) -> dict[str, Any]:
     """The settings of ``scenario`` that shape its samples, as plain JSON values.
 
@@ -65,6 +75,9 @@ def fingerprint(scenario: Scenario) -> dict[str, Any]:
     for (section, key), legacy in ADDED_KEYS.items():
         if key in d.get(section, {}) and d[section][key] == legacy:
             del d[section][key]
+    for section, legacy in ADDED_SECTIONS.items():
+        if d.get(section) == legacy:
+            del d[section]
     return d
 
 

@@ -28,14 +28,24 @@ from numpy.typing import NDArray
 from PIL import Image
 
 from meshtwin import _rt
-from meshtwin.classes import CLASS_COLOURS, CLASS_IDS, CLASSES
+from meshtwin.camera import Camera
+from meshtwin.classes import CLASS_IDS, CLASSES
 from meshtwin.data.site import Site
 from meshtwin.data.writer import DeepSenseWriter, SampleEncoder
 from meshtwin.gps import enu_to_latlon
 from meshtwin.parallel import Cluster, ClusterConfig
 from meshtwin.synth import fingerprint
+from meshtwin.synth.deployment import (
+    DeploymentTruth,
+    draw_truth,
+    fix_position,
+    installed_camera,
+    installed_heading_deg,
+    installed_weights,
+    write_truth,
+)
 from meshtwin.synth.measurement import KT_MW_PER_HZ, measure_beam_powers, wideband_channel
-from meshtwin.synth.render import RenderOutput, SurfaceTable, render_sample
+from meshtwin.synth.render import RenderOutput, SurfaceTable, render_sample, surface_table
 from meshtwin.synth.scenario import Scenario
 from meshtwin.synth.site_file import site_for
 from meshtwin.synth.traffic import (
@@ -122,6 +132,10 @@ class _Context:
     first_pool_instance: int
     phase_errors_rad: NDArray
     bbox_offsets_m: dict
+    truth: DeploymentTruth
+    camera: Camera
+    heading_deg: float
+    l2_weights: NDArray
 
 
 _CONTEXTS: dict[str, _Context] = {}
@@ -132,33 +146,6 @@ RIGHT_ANGLE_DEG = 90.0
 
 def _context_key(scenario: Scenario) -> str:
     return json.dumps(dataclasses.asdict(scenario), sort_keys=True, default=str)
-
-
-def _surface_table(objects, rng_seed: int) -> SurfaceTable:
-    rng = np.random.default_rng(rng_seed)
-    albedo = []
-    for o in objects:
-        base = np.array(CLASS_COLOURS[o.class_name])
-        if o.class_name in ("car", "van", "bus", "truck"):
-            base = np.clip(base * rng.uniform(0.4, 1.3, 3), 0.03, 0.95)
-            if rng.random() < 0.35:  # white, grey and black cars
-                base = np.full(3, rng.choice([0.08, 0.45, 0.85]))
-        elif o.material == "glass":
-            base = np.array([0.25, 0.33, 0.40])
-        elif o.material == "brick":
-            base = np.array([0.55, 0.27, 0.18])
-        elif o.material == "wood" and o.class_name == "tree":
-            base = np.array([0.30, 0.20, 0.12])
-        elif o.material == "marble":
-            base = np.array([0.80, 0.78, 0.74])
-        albedo.append(np.clip(base * rng.uniform(0.9, 1.1), 0, 1))
-    return SurfaceTable(
-        class_id=np.array([CLASS_IDS[o.class_name] for o in objects], dtype=np.uint8),
-        instance_id=np.array([o.instance_id for o in objects], dtype=np.int32),
-        albedo=np.array(albedo),
-        glass=np.array([o.material == "glass" for o in objects]),
-        facade=np.array([o.class_name == "building" and o.material != "glass" for o in objects]),
-    )
 
 
 def _context(scenario: Scenario) -> _Context:
@@ -186,6 +173,10 @@ def _context(scenario: Scenario) -> _Context:
         offsets[p.name] = (v.min(axis=0) + v.max(axis=0)) / 2
     rng = np.random.default_rng(np.random.SeedSequence([scenario.seed, 3]))
     phase = rng.normal(0.0, np.radians(scenario.radio.phase_error_deg), site.num_antennas)
+    truth = draw_truth(scenario.errors, scenario.seed, site.l2.num_beams)
+    weights = installed_weights(
+        site.l2.weights, site.l2.steering_deg, truth, site.num_antennas, site.spacing_wavelengths
+    )
     ctx = _Context(
         scenario,
         site,
@@ -193,10 +184,14 @@ def _context(scenario: Scenario) -> _Context:
         pool,
         plans,
         rts,
-        _surface_table(objects, scenario.seed),
+        surface_table(objects, scenario.seed),
         first,
         phase,
         offsets,
+        truth,
+        installed_camera(site, truth),
+        installed_heading_deg(site.bs_heading_deg, truth),
+        weights,
     )
     _CONTEXTS[key] = ctx
     return ctx
@@ -270,16 +265,17 @@ def simulate_sample(scenario: Scenario, index: int) -> SampleResult:
         seed=int(np.random.SeedSequence([scenario.seed, 4, index]).generate_state(1)[0] % 2**31),
     )
     t0 = time.perf_counter()
-    paths = _rt.trace(ctx.rts, ue_pos, site.bs.position_m, site.bs.heading_deg, config)
+    paths = _rt.trace(ctx.rts, ue_pos, site.bs.position_m, ctx.heading_deg, config)
     t1 = time.perf_counter()
     render = render_sample(
         ctx.rts,
         ctx.surfaces,
-        site.camera,
+        ctx.camera,
         scenario.image.lighting,
         ctx.world.lamps_m,
         seed=int(np.random.SeedSequence([scenario.seed, 5, index]).generate_state(1)[0]),
         sun_azimuth_deg=(scenario.bs.heading_deg + 140.0 + 37.0 * (scenario.seed % 5)) % 360.0,
+        lens_distortion=ctx.truth.lens_distortion,
     )
     t2 = time.perf_counter()
     rng = np.random.default_rng(np.random.SeedSequence([scenario.seed, 6, index]))
@@ -291,14 +287,15 @@ def simulate_sample(scenario: Scenario, index: int) -> SampleResult:
         )
     powers, clean = measure_beam_powers(
         channel,
-        site.l2.weights,
+        ctx.l2_weights,
         radio.tx_power_dbm,
         noise_mw,
         ctx.phase_errors_rad,
         radio.snapshots,
         rng,
     )
-    gps = gps_antenna[:2] + rng.normal(0.0, scenario.ue.gps_noise_m, 2)
+    gps = _fix_antenna(ctx, plan, gps_antenna, index)[:2]
+    gps = gps + rng.normal(0.0, scenario.ue.gps_noise_m, 2)
     lat, lon, _ = enu_to_latlon(gps, scenario.bs.latitude_deg, scenario.bs.longitude_deg)
     return SampleResult(
         index=int(index),
@@ -315,6 +312,15 @@ def simulate_sample(scenario: Scenario, index: int) -> SampleResult:
         timings_s={"ray_tracing": t1 - t0, "render": t2 - t1},
         ue_gps_antenna_m=gps_antenna,
     )
+
+
+def _fix_antenna(ctx: _Context, plan, gps_antenna_m: NDArray, index: int) -> NDArray:
+    """Where the GPS antenna was when the sample's fix was taken, ENU (3,) [m]."""
+    ue = next(m for m in plan.movers if m.name == "ue")
+    heading = ctx.world.street_heading_deg
+    velocity = site_to_world(np.array([0.0, ue.speed_mps, 0.0]), heading)
+    velocity = velocity - site_to_world(np.zeros(3), heading)
+    return fix_position(gps_antenna_m, velocity, ctx.truth, ctx.scenario.seed, index)
 
 
 def sidecars(result: SampleResult, scenario: Scenario) -> dict:
@@ -503,6 +509,7 @@ def generate_scenario(
         root, scenario.name, site_for(scenario), jpeg_quality=min(scenario.image.jpeg_quality, 95)
     )
     fingerprint.record(root, scenario)
+    write_truth(root, draw_truth(scenario.errors, scenario.seed, writer.site.l2.num_beams))
     if isinstance(stride, bool) or not isinstance(stride, int) or stride < 1:
         raise ValueError(f"stride: expected a positive integer, got {stride!r}")
     writer.remove_stale_temporaries()  # left by a killed earlier run

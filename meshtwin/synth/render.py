@@ -16,9 +16,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from meshtwin import _rt
-from meshtwin.camera import Camera, pixel_centres
+from meshtwin.camera import Camera, pixel_centres, undistort_division
+from meshtwin.classes import CLASS_COLOURS, CLASS_IDS
 
-__all__ = ["RenderOutput", "SurfaceTable", "render_sample"]
+__all__ = ["RenderOutput", "SurfaceTable", "render_sample", "surface_table"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -92,6 +93,7 @@ def render_sample(
     seed: int,
     sun_azimuth_deg: float = 135.0,
     sun_elevation_deg: float = 45.0,
+    lens_distortion: float = 0.0,
 ) -> RenderOutput:
     """Render the RT scene as the camera sees it.
 
@@ -109,13 +111,21 @@ def render_sample(
         Seed of the sensor noise.
     sun_azimuth_deg, sun_elevation_deg : float
         Sun direction: compass bearing and elevation [deg].
+    lens_distortion : float
+        Coefficient of the lens's radial distortion (division model,
+        :func:`meshtwin.camera.undistort_division`; 0: a pinhole camera): pixel (u, v) sees
+        the world through the ideal pixel that the model maps it to, and its depth is the
+        range along that ray.
     """
     if lighting not in ("day", "night"):
         raise ValueError(f"lighting must be 'day' or 'night', got {lighting!r}")
     night = lighting == "night"
     k = camera.intrinsics
     h, w = k.height_px, k.width_px
-    dirs = camera.pixel_to_world_ray(pixel_centres(k)).reshape(-1, 3)
+    uv = pixel_centres(k)
+    if lens_distortion:
+        uv = undistort_division(uv, k, lens_distortion)
+    dirs = camera.pixel_to_world_ray(uv).reshape(-1, 3)
     origin = camera.pose.position_m
     dist, obj, normal = _rt.ray_cast(rts, origin, dirs)
     hit = obj >= 0
@@ -177,4 +187,33 @@ def render_sample(
     cls[hit] = surfaces.class_id[o]
     return RenderOutput(
         rgb.reshape(h, w, 3), range_m.reshape(h, w), inst.reshape(h, w), cls.reshape(h, w)
+    )
+
+
+def surface_table(objects, rng_seed: int) -> SurfaceTable:
+    """The render attributes of a scene's objects: class and instance ids, an albedo drawn per
+    object from its class colour (seeded by ``rng_seed``), and the glass and facade flags."""
+    rng = np.random.default_rng(rng_seed)
+    albedo = []
+    for o in objects:
+        base = np.array(CLASS_COLOURS[o.class_name])
+        if o.class_name in ("car", "van", "bus", "truck"):
+            base = np.clip(base * rng.uniform(0.4, 1.3, 3), 0.03, 0.95)
+            if rng.random() < 0.35:  # white, grey and black cars
+                base = np.full(3, rng.choice([0.08, 0.45, 0.85]))
+        elif o.material == "glass":
+            base = np.array([0.25, 0.33, 0.40])
+        elif o.material == "brick":
+            base = np.array([0.55, 0.27, 0.18])
+        elif o.material == "wood" and o.class_name == "tree":
+            base = np.array([0.30, 0.20, 0.12])
+        elif o.material == "marble":
+            base = np.array([0.80, 0.78, 0.74])
+        albedo.append(np.clip(base * rng.uniform(0.9, 1.1), 0, 1))
+    return SurfaceTable(
+        class_id=np.array([CLASS_IDS[o.class_name] for o in objects], dtype=np.uint8),
+        instance_id=np.array([o.instance_id for o in objects], dtype=np.int32),
+        albedo=np.array(albedo),
+        glass=np.array([o.material == "glass" for o in objects]),
+        facade=np.array([o.class_name == "building" and o.material != "glass" for o in objects]),
     )

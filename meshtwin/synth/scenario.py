@@ -28,6 +28,9 @@ from meshtwin.constants import (
     L2_CODEBOOK_MODELS,
 )
 from meshtwin.materials import MATERIALS
+from meshtwin.synth._checks import ScenarioError
+from meshtwin.synth._checks import check_in as _in
+from meshtwin.synth.deployment import DeploymentErrors
 from meshtwin.synth.vehicles import (
     CAR_CABIN_LENGTH_SHARE,
     CAR_TUMBLEHOME_M,
@@ -48,10 +51,6 @@ __all__ = [
     "load_scenario",
     "scenario_from_dict",
 ]
-
-
-class ScenarioError(ValueError):
-    """A scenario file is malformed; the message names the file and the key."""
 
 
 Range = tuple[float, float]
@@ -387,6 +386,7 @@ class Scenario:
     traffic: TrafficSpec = TrafficSpec()
     ue: UESpec = UESpec()
     radio: RadioSpec = RadioSpec()
+    errors: DeploymentErrors = DeploymentErrors()
     source: str = ""
 
     def check(self, path: str) -> None:
@@ -457,11 +457,6 @@ def _speeds(speeds: tuple[float, float], key: str) -> None:
         raise ScenarioError(
             f"{key}: expected 0 < min <= max <= {MAX_SPEED_MPS} m/s, got {list(speeds)}"
         )
-
-
-def _in(value: float, lo: float, hi: float, key: str) -> None:
-    if not lo <= value <= hi:
-        raise ScenarioError(f"{key}: expected a value in [{lo}, {hi}], got {value!r}")
 
 
 def _convert(value: Any, tp: Any, key: str) -> Any:
