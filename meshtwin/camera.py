@@ -532,10 +532,14 @@ class Camera:
         tilt_deg: float = 0.0,
         roll_deg: float = 0.0,
         offset_bs_m: ArrayLike = (0.0, 0.0, 0.0),
+        yaw_deg: float = 0.0,
     ) -> Camera:
-        """A camera that shares the BS boresight, mounted at ``offset_bs_m`` in the BS frame."""
+        """A camera on the BS, mounted at ``offset_bs_m`` in the BS frame, its optical axis
+        turned by ``yaw_deg`` against the boresight (counter-clockwise seen from above, like an
+        azimuth; 0: the camera shares the boresight)."""
         offset = _as_points(offset_bs_m, "Camera.on_bs(offset_bs_m)")
-        pose = CameraPose(bs.bs_to_world(offset), bs.heading_deg, tilt_deg, roll_deg)
+        heading = bs.heading_deg - _finite_scalar(yaw_deg, "yaw_deg")
+        pose = CameraPose(bs.bs_to_world(offset), heading, tilt_deg, roll_deg)
         return cls(intrinsics or CameraIntrinsics.from_fov(), pose)
 
     def world_to_camera(self, points_world: ArrayLike) -> NDArray:

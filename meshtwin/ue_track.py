@@ -274,7 +274,9 @@ def track_for_row(ds, row: int, num_fixes: int) -> tuple[NDArray, NDArray, dict]
     Returns
     -------
     fix_latlon_deg : ndarray, shape (2,)
-        The UE position to build the twin at (latitude, longitude) [deg].
+        The UE position to build the twin at (latitude, longitude) [deg]: the fitted track at
+        the newest fix, moved along it by the site's ``ue_gps_lag_s`` (a calibrated site's
+        estimate of how long a fix lags its beam measurement; 0 in a nominal site).
     track_latlon_deg : ndarray, shape (k, 2)
         Oldest first, for the UE's direction of motion: the fitted line's ends when its heading
         is known (:attr:`TrackFit.heading_known`), else the position alone (k = 1); the row's
@@ -307,11 +309,14 @@ def track_for_row(ds, row: int, num_fixes: int) -> tuple[NDArray, NDArray, dict]
         track = np.stack([lat, lon], axis=1)
         info["shift_m"] = float(np.linalg.norm(fit.position_m - xy[-1]))
         return track[-1], track, info
-    ends = [fit.position_m]
+    # a calibrated site's GPS lag: the UE was a lag further along its track at the measurement
+    lag = site.ue_gps_lag_s * (1.0 if kind == "time_stamp" else UE_TRACK_DESIGN_RATE_HZ)
+    now = fit.position_m + fit.velocity * lag
+    ends = [now]
     if fit.heading_known:
-        ends = [fit.position_m + fit.velocity * (times[0] - times[-1]), fit.position_m]
+        ends = [now + fit.velocity * (times[0] - times[-1]), now]
     lat, lon, _ = enu_to_latlon(np.stack(ends), *ref)
     track = np.stack([lat, lon], axis=1)
-    info["shift_m"] = float(np.linalg.norm(fit.position_m - xy[-1]))
+    info["shift_m"] = float(np.linalg.norm(now - xy[-1]))
     info["heading_known"] = bool(fit.heading_known)
     return track[-1], track, info

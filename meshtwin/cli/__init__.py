@@ -16,7 +16,17 @@ import sys
 from collections.abc import Sequence
 
 import meshtwin
-from meshtwin.cli import adapt, build, build_site, demo, selfcheck, simulate, synth, view
+from meshtwin.cli import (
+    adapt,
+    build,
+    build_site,
+    calibrate,
+    demo,
+    selfcheck,
+    simulate,
+    synth,
+    view,
+)
 from meshtwin.cli._common import (
     HelpFormatter,
     OneLineErrorParser,
@@ -28,7 +38,7 @@ from meshtwin.cli._common import (
 __all__ = ["COMMANDS", "build_parser", "main"]
 
 #: The command modules, in the order ``meshtwin --help`` lists them.
-COMMANDS = (selfcheck, synth, build, build_site, simulate, view, adapt, demo)
+COMMANDS = (selfcheck, synth, build, build_site, simulate, view, calibrate, adapt, demo)
 
 _DESCRIPTION = """\
 meshtwin builds a radio digital twin of a mmWave base station's surroundings from one camera

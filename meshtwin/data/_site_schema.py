@@ -118,6 +118,14 @@ _KEYS: tuple[_Key, ...] = (
     ),
     _Key("camera.roll_deg", "camera_roll_deg", "number", _finite, "a finite roll [deg]", 0.0),
     _Key(
+        "camera.yaw_deg",
+        "camera_yaw_deg",
+        "number",
+        lambda v: _finite(v) and -90.0 <= v <= 90.0,
+        "a yaw against the array in [-90, 90] deg",
+        0.0,
+    ),
+    _Key(
         "camera.offset_m",
         "camera_offset_bs_m",
         "numbers3",
@@ -220,6 +228,14 @@ _KEYS: tuple[_Key, ...] = (
         lambda v: _finite(v) and v >= 0.0,
         "a finite standard deviation >= 0 m",
         UE_GPS_SIGMA_M,
+    ),
+    _Key(
+        "ue.gps_lag_s",
+        "ue_gps_lag_s",
+        "number",
+        lambda v: _finite(v) and abs(v) <= 1.0,
+        "a lag in [-1, 1] s",
+        0.0,
     ),
 )
 

@@ -20,6 +20,7 @@ Schema (JSON, ``"format": "meshtwin-site/2"``)::
         "hfov_deg": 110.0,                   # horizontal field of view, in (0, 180)
         "tilt_deg": 0.0,                     # down-tilt, in [-90, 90]
         "roll_deg": 0.0,                     # roll, clockwise seen from behind the camera
+        "yaw_deg": 0.0,                      # optical axis against the boresight, ccw, [-90, 90]
         "offset_m": [0.0, 0.0, 0.0]          # camera centre in the BS frame (boresight, left, up)
       },
       "array": {
@@ -35,7 +36,8 @@ Schema (JSON, ``"format": "meshtwin-site/2"``)::
         "patterns_file": "patterns.npz"      # optional, relative to the site file
       },
       "ue": {"antenna_height_m": 1.6,        # antenna above the ground
-             "gps_sigma_m": 0.5}             # GPS error, one sigma per horizontal axis
+             "gps_sigma_m": 0.5,             # GPS error, one sigma per horizontal axis
+             "gps_lag_s": 0.0}               # how long a fix lags its beam measurement, [-1, 1]
     }
 
 Every key but ``name`` and the four ``bs`` keys is optional and defaults to
@@ -52,8 +54,11 @@ over -50..+50 deg with the 3GPP element pattern, the codebook of releases before
 ``meshtwin-site/1`` file without ``codebook.l2.model`` means ``"3gpp"``: that was its codebook.
 
 Frames: the world ENU frame's origin is the ground point below the BS, so the BS sits at
-(0, 0, height_m); the camera shares the BS heading, adds its tilt and roll and sits at the BS
-position plus ``offset_m`` expressed in the BS frame (:meth:`meshtwin.camera.Camera.on_bs`).
+(0, 0, height_m); the camera shares the BS heading turned by its ``yaw_deg``, adds its tilt and
+roll and sits at the BS position plus ``offset_m`` expressed in the BS frame
+(:meth:`meshtwin.camera.Camera.on_bs`). A nominal site (what an operator knows) has
+``yaw_deg`` and ``gps_lag_s`` 0; ``meshtwin calibrate`` writes a calibrated site with their
+estimates and a corrected heading.
 """
 
 from __future__ import annotations
@@ -162,7 +167,14 @@ class Site:
         UE antenna height above the ground [m].
     ue_gps_sigma_m : float
         Standard deviation of the UE's GPS fixes per horizontal axis [m] (the receiver's
-        accuracy; synthetic sites write their scenario's ``ue.gps_noise_m``).
+        accuracy; synthetic sites write their receiver class's specification).
+    camera_yaw_deg : float
+        Yaw of the camera's optical axis against the array's boresight [deg],
+        counter-clockwise seen from above (0: aligned, as a nominal site assumes; a calibrated
+        site, ``meshtwin calibrate``, holds its estimate).
+    ue_gps_lag_s : float
+        How long a UE GPS fix lags behind the beam measurement it is recorded with [s] (0 in a
+        nominal site; a calibrated site holds its estimate).
     bs : BSPose
         Derived: position (0, 0, bs_height_m) [m] and heading ``bs_heading_deg``.
     camera : Camera
@@ -195,6 +207,8 @@ class Site:
     patterns_path: Path | None = None
     ue_antenna_height_m: float = UE_ANTENNA_HEIGHT_M
     ue_gps_sigma_m: float = UE_GPS_SIGMA_M
+    camera_yaw_deg: float = 0.0
+    ue_gps_lag_s: float = 0.0
     bs: BSPose = dataclasses.field(init=False, repr=False, compare=False)
     camera: Camera = dataclasses.field(init=False, repr=False, compare=False)
     l2: Codebook = dataclasses.field(init=False, repr=False, compare=False)
@@ -229,7 +243,12 @@ class Site:
             self.image_width_px, self.image_height_px, self.hfov_deg
         )
         camera = Camera.on_bs(
-            bs, intrinsics, self.camera_tilt_deg, self.camera_roll_deg, self.camera_offset_bs_m
+            bs,
+            intrinsics,
+            self.camera_tilt_deg,
+            self.camera_roll_deg,
+            self.camera_offset_bs_m,
+            yaw_deg=self.camera_yaw_deg,
         )
         object.__setattr__(self, "bs", bs)
         object.__setattr__(self, "camera", camera)

@@ -284,21 +284,17 @@ def installed_camera(site, truth: DeploymentTruth):
     -------
     meshtwin.camera.Camera
     """
-    from meshtwin.camera import BSPose, Camera, CameraPose
+    from meshtwin.camera import BSPose, Camera
 
     bs = BSPose(site.bs.position_m, installed_heading_deg(site.bs_heading_deg, truth))
-    mounted = Camera.on_bs(
+    return Camera.on_bs(
         bs,
         site.camera.intrinsics,
         site.camera_tilt_deg + truth.camera_pitch_deg,
         site.camera_roll_deg,
         site.camera_offset_bs_m,
+        yaw_deg=site.camera_yaw_deg + truth.camera_yaw_deg,
     )
-    pose = mounted.pose
-    # a counter-clockwise yaw lowers the compass bearing
-    heading = (pose.heading_deg - truth.camera_yaw_deg) % 360.0
-    turned = CameraPose(pose.position_m, heading, pose.tilt_deg, pose.roll_deg)
-    return Camera(mounted.intrinsics, turned)
 
 
 #: Entry of the scenario seed's SeedSequence that draws each fix's lag jitter (with the sample).

@@ -13,7 +13,17 @@ from meshtwin import cli
 from meshtwin.cli import build_parser, main
 from meshtwin.cli._common import perception_options
 
-NAMES = ["selfcheck", "synth", "build", "build-site", "simulate", "view", "adapt", "demo"]
+NAMES = [
+    "selfcheck",
+    "synth",
+    "build",
+    "build-site",
+    "simulate",
+    "view",
+    "calibrate",
+    "adapt",
+    "demo",
+]
 
 
 def _subparsers(parser):
@@ -145,7 +155,7 @@ def test_an_interrupt_inside_the_ray_tracer_is_an_interrupt(
     assert main(["synth", str(tiny_file), "--out", str(tmp_path / "o"), "--workers", "1"]) == 130
     err = capsys.readouterr().err.strip().splitlines()
     assert [ln for ln in err if ln.startswith("meshtwin")] == [
-        "meshtwin synth: interrupted; finished samples are kept, rerun to resume"
+        "meshtwin synth: interrupted; finished samples are kept, and the same command resumes"
     ]
     assert not caused_by_interrupt(RuntimeError("a bug"))
     with pytest.raises(RuntimeError, match="a bug"):  # any other error stays a bug

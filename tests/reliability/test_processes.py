@@ -11,6 +11,8 @@ import time
 import psutil
 import pytest
 
+from tests.reliability.test_run_interrupts import default_sigint
+
 
 def _files(root):
     return {
@@ -59,7 +61,11 @@ def test_an_interrupted_generation_ends_in_one_line_and_resumes_to_the_same_file
     whole, part = tmp_path / "whole", tmp_path / "part"
     subprocess.run([*argv, "--out", str(whole)], check=True, capture_output=True)
     proc = subprocess.Popen(
-        [*argv, "--out", str(part)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+        [*argv, "--out", str(part)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=default_sigint,
     )
     try:
         deadline = time.monotonic() + 120

@@ -108,6 +108,14 @@ def _run(argv, out: Path) -> None:
     assert done.returncode == 0, done.stderr[-2000:]
 
 
+def default_sigint() -> None:
+    """In the child before it runs: SIGINT back to its default action. A process inherits an
+    ignored SIGINT (a non-interactive shell starts its background jobs so, and pytest's
+    children inherit it from such a pytest), and Python then leaves it ignored, as every Unix
+    program does; the test is of a run that Ctrl-C can reach."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _interrupt(argv, out: Path, how: str, after: str, timeout_s: float = 600) -> tuple:
     """Start the run, wait until a file matching ``after`` exists below ``out``, send the
     interrupt ``how`` (:data:`INTERRUPTS`), and return (exit status, stderr, the processes
@@ -119,6 +127,7 @@ def _interrupt(argv, out: Path, how: str, after: str, timeout_s: float = 600) ->
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,  # its own process group, so that a group signal spares pytest
+        preexec_fn=default_sigint,
     )
     try:
         deadline = time.monotonic() + timeout_s
