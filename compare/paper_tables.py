@@ -20,7 +20,7 @@ import time
 from tqdm import tqdm
 
 from meshtwin.benchmark import BenchmarkConfig, method_names, run_benchmark, scenario_files
-from meshtwin.benchmark.protocol import SCENARIO_SETS
+from meshtwin.benchmark.protocol import SCENARIO_SET_HELP, SCENARIO_SETS
 from meshtwin.cli._common import (
     caused_by_interrupt,
     cluster_config,
@@ -55,8 +55,7 @@ def main(argv=None) -> int:
         dest="scenario_set",
         choices=list(SCENARIO_SETS),
         default="default",
-        help="shipped scenario set (default: scenes/; harsh: scenes/harsh/; uniform: "
-        "scenes/uniform/, the default scenarios without their world variety)",
+        help=SCENARIO_SET_HELP,
     )
     p.add_argument("--scenarios", nargs="+", default=None, help="scenario files (instead of --set)")
     p.add_argument(

@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 from meshtwin._io import atomic_write
-from meshtwin.benchmark.protocol import SCENARIO_SETS, scenario_files
+from meshtwin.benchmark.protocol import SCENARIO_SET_HELP, SCENARIO_SETS, scenario_files
 from meshtwin.benchmark.realism import realism_markdown, scenario_realism
 
 
@@ -45,7 +45,7 @@ def main(argv=None) -> int:
         dest="scenario_set",
         choices=list(SCENARIO_SETS),
         default="default",
-        help="shipped scenario set (default: scenes/; harsh: scenes/harsh/)",
+        help=SCENARIO_SET_HELP,
     )
     p.add_argument("--scenarios", nargs="+", default=None, help="scenario files (instead of --set)")
     p.add_argument(

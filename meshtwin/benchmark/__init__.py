@@ -10,12 +10,15 @@ Stages and the objects between them::
 * :mod:`~meshtwin.benchmark.protocol`: configuration, data, splits, calibration, paper numbers;
 * :mod:`~meshtwin.benchmark.twins`: one twin per test/calibration sample, both simulators;
 * :mod:`~meshtwin.benchmark.methods`: the method registry (one :func:`register` per method);
+  :mod:`~meshtwin.benchmark.site_rows` registers the rows on the calibrated sites
+  (:mod:`~meshtwin.benchmark.site_calibration`);
 * :mod:`~meshtwin.benchmark.scoring`: DBA, L1 accuracy, L2 power loss;
 * :mod:`~meshtwin.benchmark.results`: ``results.json`` (:class:`Results`, validation);
 * :mod:`~meshtwin.benchmark.report`: tables (Markdown, CSV), figures, ``report.md``;
 * :mod:`~meshtwin.benchmark.runner`: :func:`run_benchmark`, all of it in order.
 """
 
+from meshtwin.benchmark import site_rows  # noqa: F401 (registers the calibrated-site rows)
 from meshtwin.benchmark.methods import (
     Method,
     MethodContext,

@@ -69,8 +69,9 @@ __all__ = [
 ]
 
 #: Which twin simulation a method needs: none, the point mode, the mesh mode of the run's
-#: (completed) twin, or the mesh mode of the per-frame visible-surface twin.
-TWIN_KINDS = ("", "point", "mesh", "mesh_frame")
+#: (completed) twin, the mesh mode of the per-frame visible-surface twin, or the mesh mode of
+#: the completed twin on the calibrated site (:mod:`meshtwin.benchmark.site_calibration`).
+TWIN_KINDS = ("", "point", "mesh", "mesh_frame", "mesh_calsite")
 
 #: What a method may be trained or fitted on.
 TRAINED_ON = ("nothing", "calibration", "train+calibration")
@@ -120,6 +121,9 @@ class MethodContext:
     cluster : meshtwin.parallel.Cluster or None
         The run's open cluster, for per-sample work a method spreads over its workers (None:
         in this process).
+    twins_calsite : tuple of TwinPredictions, or None
+        The mesh twins on the calibrated sites, one per perception seed
+        (:mod:`meshtwin.benchmark.site_calibration`); None when no ``mesh_calsite`` method runs.
     """
 
     cfg: BenchmarkConfig
@@ -130,6 +134,7 @@ class MethodContext:
     wrap: Callable
     cache: dict = dataclasses.field(default_factory=dict)
     cluster: object | None = None
+    twins_calsite: tuple[TwinPredictions, ...] | None = None
 
     def cached(self, key: str, make: Callable[[], object]):
         """``cache[key]``, computed by ``make()`` the first time."""
@@ -137,17 +142,17 @@ class MethodContext:
             self.cache[key] = make()
         return self.cache[key]
 
-    def require_twins(self, seed: int = 0) -> TwinPredictions:
-        """The twins of perception seed ``seed`` (the only set where the perception has one)."""
-        if self.twins is None:
+    def require_twins(self, seed: int = 0, calsite: bool = False) -> TwinPredictions:
+        """The twins of perception seed ``seed`` (the only set where the perception has one);
+        with ``calsite``, the mesh twins on the calibrated sites."""
+        twins = self.twins_calsite if calsite else self.twins
+        if twins is None:
             raise RuntimeError("this method needs the twin stage, which did not run")
-        if len(self.twins) == 1:
-            return self.twins[0]
-        if not 0 <= seed < len(self.twins):
-            raise ValueError(
-                f"no twins of seed {seed}: the run built seeds 0..{len(self.twins) - 1}"
-            )
-        return self.twins[seed]
+        if len(twins) == 1:
+            return twins[0]
+        if not 0 <= seed < len(twins):
+            raise ValueError(f"no twins of seed {seed}: the run built seeds 0..{len(twins) - 1}")
+        return twins[seed]
 
     def runs_of(self, method: Method) -> range:
         """The seeds ``method`` runs with: every run seed for a stochastic method and for a twin

@@ -24,6 +24,7 @@ __all__ = [
     "EVAL_SEED_OFFSET",
     "PAPER_NUMBERS",
     "SCENARIO_SETS",
+    "SCENARIO_SET_HELP",
     "BenchmarkConfig",
     "BenchmarkData",
     "SampleKey",
@@ -252,10 +253,26 @@ class BenchmarkConfig:
 
 
 #: Shipped scenario sets: folder under ``scenes/`` (``""`` is ``scenes/`` itself).
-#: ``uniform``: the default scenarios without their world variety (every vehicle its class's one
-#: box, streets perpendicular to the boresight, the antenna over its car's middle), for the
-#: variety ablation.
-SCENARIO_SETS = {"default": "", "harsh": "harsh", "uniform": "uniform"}
+#: ``consumer-gps``: the previous default, with consumer-GNSS noise and no deployment error (the
+#: camera and heading perfectly known). ``uniform``: the default scenarios without their world
+#: variety (every vehicle its class's one box, streets perpendicular to the boresight, the
+#: antenna over its car's middle), for the variety ablation.
+SCENARIO_SETS = {
+    "default": "",
+    "consumer-gps": "consumer-gps",
+    "harsh": "harsh",
+    "uniform": "uniform",
+}
+
+
+#: The ``--set`` help of the commands that take a shipped set.
+SCENARIO_SET_HELP = (
+    "shipped scenario set: default (scenes/, like the real DeepSense scenarios: DGPS fixes, "
+    "an installed heading, camera and codebook that differ from the site file), consumer-gps "
+    "(scenes/consumer-gps/, the previous default: consumer GNSS, no deployment error), harsh "
+    "(scenes/harsh/, the first release's harder scenarios with the 3GPP codebook) or uniform "
+    "(scenes/uniform/, the consumer-gps ones without their world variety)"
+)
 
 
 def scenario_files(scenario_set: str = "default") -> tuple[str, ...]:

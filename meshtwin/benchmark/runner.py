@@ -113,9 +113,18 @@ def run_benchmark(
             timings["twins_and_simulation"] = seconds
         else:
             timings["twins_and_simulation"] = time.perf_counter() - t0
+        calsite, site_calibration = None, None
+        if any(m.twin == "mesh_calsite" for m in methods):
+            calsite, site_calibration, seconds, loaded = _calsite_stages(
+                cfg, data, stages, code, (wrap, log, cluster), twins
+            )
+            resumed += loaded
+            timings["twins_and_simulation"] += seconds
 
         out.mkdir(parents=True, exist_ok=True)
-        ctx = MethodContext(cfg, data, twins, out, log, wrap, cluster=cluster)
+        ctx = MethodContext(
+            cfg, data, twins, out, log, wrap, cluster=cluster, twins_calsite=calsite
+        )
         digest = run_digest(cfg, data, with_seeds=True, code=code)
         ranked = []
         for m in methods:
@@ -151,6 +160,7 @@ def run_benchmark(
             "codebook": codebook_properties(data.l2),
             "dba_by_condition": by_condition,
             "resumed_stages": resumed,
+            **({"site_calibration": site_calibration} if site_calibration else {}),
         },
     )
     if twins is not None:
@@ -210,6 +220,39 @@ def _twin_stages(cfg, data, methods, stages, code: str, how) -> tuple[tuple, flo
         per_seed.append(got)
         seconds += sec
     return tuple(per_seed), seconds, loaded_names
+
+
+def _calsite_stages(cfg, data, stages, code: str, how, nominal) -> tuple:
+    """The mesh twins on the calibrated sites (:mod:`meshtwin.benchmark.site_calibration`),
+    once per perception seed, each its own resumable stage (the calibration with it); where no
+    scenario could be calibrated, the nominal twins (``nominal``, when they hold the mesh
+    mode). Returns (twins per seed, the calibrations per seed, seconds, names of the stages
+    loaded)."""
+    from meshtwin.benchmark.site_calibration import calibrated_data
+
+    wrap, log, cluster = how
+
+    def stage(seed: int):
+        ts = time.perf_counter()
+        cal_data, record = calibrated_data(data, cfg, seed, log)
+        if cal_data is data and nominal is not None and nominal[seed].mesh_l2_rank:
+            return nominal[seed], record, time.perf_counter() - ts
+        got = simulate_twins(cal_data, cfg, True, wrap, log, cluster=cluster, seed=seed)
+        return got, record, time.perf_counter() - ts
+
+    base = run_digest(cfg, data, with_seeds=False, code=code)
+    twins, records, seconds, loaded_names = [], [], 0.0, []
+    for seed in twin_seeds(cfg):
+        name = f"twins-mesh-calsite-seed{seed}"
+        digest = hashlib.sha256(f"{base} calibrated site, perception seed {seed}".encode())
+        (got, record, sec), loaded = stages.load_or_run(
+            name, digest.hexdigest(), lambda seed=seed: stage(seed)
+        )
+        loaded_names += [name] if loaded else []
+        twins.append(got)
+        records.append(record)
+        seconds += sec
+    return tuple(twins), records, seconds, loaded_names
 
 
 def _fallbacks(twins: tuple[TwinPredictions, ...] | None) -> dict:

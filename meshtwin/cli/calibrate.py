@@ -74,8 +74,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         type=positive_int,
         default=100,
         metavar="N",
-        help="calibrate on the dataset's first N samples, in time order (default 100; at "
-        "least 20)",
+        help="calibrate on the dataset's first N samples, in time order (default 100; at least 20)",
     )
     p.add_argument(
         "--out",

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from meshtwin.benchmark.protocol import DEMO_STRIDE, SCENARIO_SETS
+from meshtwin.benchmark.protocol import DEMO_STRIDE, SCENARIO_SET_HELP, SCENARIO_SETS
 from meshtwin.cli._common import (
     HelpFormatter,
     cluster_config,
@@ -57,9 +57,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         dest="scenario_set",
         choices=list(SCENARIO_SETS),
         default="default",
-        help="scenario set: default (scenes/, like the real DeepSense scenarios), harsh "
-        "(scenes/harsh/, the first release's harder scenarios with the 3GPP codebook) or "
-        "uniform (scenes/uniform/, the default ones without their world variety)",
+        help=SCENARIO_SET_HELP,
     )
     p.add_argument(
         "--all-methods",

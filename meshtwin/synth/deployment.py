@@ -65,8 +65,8 @@ MAX_BEAM_STEERING_SIGMA_DEG = 5.0
 MAX_BEAM_GAIN_RIPPLE_DB = 6.0
 
 #: Entry of the scenario seed's SeedSequence that draws the deployment errors (the generator's
-#: other draws use 1-6, the lag jitter 8).
-_TRUTH_STREAM = 7
+#: other draws use 1-6, the vehicle sizes 7, the antenna mounts 8, the lag jitter 10).
+_TRUTH_STREAM = 9
 
 
 @dataclasses.dataclass(frozen=True)
@@ -298,7 +298,7 @@ def installed_camera(site, truth: DeploymentTruth):
 
 
 #: Entry of the scenario seed's SeedSequence that draws each fix's lag jitter (with the sample).
-_JITTER_STREAM = 8
+_JITTER_STREAM = 10
 
 
 def fix_lag_s(truth: DeploymentTruth, seed: int, index: int) -> float:
