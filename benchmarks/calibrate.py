@@ -43,7 +43,8 @@ def main(argv=None) -> int:
     cmd = [sys.executable, "-m", "meshtwin", "synth", a.scenario, "--out", str(data)]
     cmd += ["--samples", str(a.samples), "--width", str(w), "--height", str(h)]
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
-    print(f"data: {a.samples} samples of {a.scenario} at {w}x{h} ({time.perf_counter() - t0:.0f} s)")
+    seconds = time.perf_counter() - t0
+    print(f"data: {a.samples} samples of {a.scenario} at {w}x{h} ({seconds:.0f} s)")
 
     from meshtwin.data import read_scenario
     from meshtwin.sitecal import calibrate_site
