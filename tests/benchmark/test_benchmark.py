@@ -131,21 +131,27 @@ def test_tables_report_and_figures_are_written(tiny_run):
 #: perception seeds: at this tiny run's ground-truth settings (5000 rays, depth 1) six of the
 #: eight synth31 test samples are now blocked so deeply that the measured best beam is noise (the
 #: widest beam, amplified most, reads -76.6 dBm from noise alone), so even the ceiling scores
-#: 0.25 there; the pin checks reproducibility, not quality.
+#: 0.25 there; the pin checks reproducibility, not quality. The default scenarios' deployment
+#: errors (a 0.2-0.3 m DGPS, GPS lags, heading and camera offsets, codebook errors) moved every
+#: synth32 row; the calibrated-site rows equal their nominal rows here, and must: the tiny run's
+#: calibration pools (8 and 11 samples) are below the 20 a site calibration needs, so both
+#: scenarios keep their nominal sites (checked below).
 PINNED = {
     "ceiling": (0.25, 1.0, 0.538462, 1.0),
-    "gps_los": (0.2, 0.626667, 0.364103, 0.846154),
-    "gps_los_track": (0.233333, 0.706667, 0.415385, 0.846154),
-    "dt_point": (0.179167, 0.56, 0.325641, 0.576923),
-    "dt_point_adapt": (0.170833, 0.553333, 0.317949, 0.576923),
-    "dt_point_adapt_beams": (0.15, 0.546667, 0.302564, 0.538462),
-    "dt_mesh": (0.233333, 0.506667, 0.338462, 0.884615),
-    "dt_mesh_frame": (0.2, 0.586667, 0.348718, 0.923077),
-    "dt_mesh_coherent": (0.233333, 0.48, 0.328205, 0.884615),
-    "dt_mesh_hedged": (0.233333, 0.493333, 0.333333, 0.884615),
-    "dt_mesh_adapt": (0.233333, 0.526667, 0.346154, 0.884615),
-    "dt_mesh_adapt_beams": (0.233333, 0.433333, 0.310256, 0.846154),
-    "dt_mesh_calibrated": (0.233333, 0.506667, 0.338462, 0.884615),
+    "gps_los": (0.125, 0.653333, 0.328205, 0.615385),
+    "gps_los_track": (0.133333, 0.893333, 0.425641, 0.769231),
+    "dt_point": (0.1125, 0.62, 0.307692, 0.576923),
+    "dt_point_adapt": (0.1125, 0.626667, 0.310256, 0.5),
+    "dt_point_adapt_beams": (0.1125, 0.646667, 0.317949, 0.5),
+    "dt_mesh": (0.15, 0.793333, 0.397436, 0.846154),
+    "dt_mesh_frame": (0.116667, 0.713333, 0.346154, 0.653846),
+    "dt_mesh_coherent": (0.133333, 0.793333, 0.387179, 0.884615),
+    "dt_mesh_hedged": (0.145833, 0.726667, 0.369231, 0.846154),
+    "dt_mesh_adapt": (0.141667, 0.806667, 0.397436, 0.846154),
+    "dt_mesh_adapt_beams": (0.145833, 0.813333, 0.402564, 0.923077),
+    "dt_mesh_calibrated": (0.15, 0.793333, 0.397436, 0.846154),
+    "gps_los_track_calsite": (0.133333, 0.893333, 0.425641, 0.769231),
+    "dt_mesh_calsite": (0.15, 0.793333, 0.397436, 0.846154),
 }
 
 
@@ -165,6 +171,10 @@ def test_a_tiny_fixed_run_gives_the_pinned_values(tiny_run):
         if not np.allclose(got[m], PINNED[m], rtol=0, atol=1e-3)
     }
     assert not wrong, repr(wrong)
+    assert got["gps_los_track_calsite"] == got["gps_los_track"]
+    assert got["dt_mesh_calsite"] == got["dt_mesh"]
+    kept = [line for line in lines if "the nominal site kept" in line]
+    assert {line.split(":")[1].strip() for line in kept} == {"synth31", "synth32"}
     # DT-mesh-Calibrated ranks like DT-mesh here, and must: the tiny run takes one Adam step
     # (material_iterations=1) on 2 samples, which moves the materials by one learning-rate step
     # (checked below) and the beam powers by far less than the gaps between the top beams

@@ -11,7 +11,7 @@ import time
 import psutil
 import pytest
 
-from tests.reliability.test_run_interrupts import default_sigint
+from tests.processes import default_sigint
 
 
 def _files(root):

@@ -23,6 +23,7 @@ import psutil
 import pytest
 
 from meshtwin.cli._outdir import RUN_MARKERS
+from tests.processes import default_sigint
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -106,14 +107,6 @@ def _from_data_of(whole: Path, part: Path) -> Path:
 def _run(argv, out: Path) -> None:
     done = subprocess.run([*argv, "--out", str(out)], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-2000:]
-
-
-def default_sigint() -> None:
-    """In the child before it runs: SIGINT back to its default action. A process inherits an
-    ignored SIGINT (a non-interactive shell starts its background jobs so, and pytest's
-    children inherit it from such a pytest), and Python then leaves it ignored, as every Unix
-    program does; the test is of a run that Ctrl-C can reach."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _interrupt(argv, out: Path, how: str, after: str, timeout_s: float = 600) -> tuple:

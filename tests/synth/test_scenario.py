@@ -77,3 +77,21 @@ def test_overrides_are_validated(tiny_file):
     assert (t.num_samples, t.image.width_px, t.image.height_px) == (5, 64, 135)
     with pytest.raises(ScenarioError, match="num_samples"):
         s.with_overrides(num_samples=0)
+
+
+def test_the_default_set_has_the_papers_errors_and_consumer_gps_the_previous_ones():
+    """The default set: DGPS of at most 0.3 m and every deployment error; ``consumer-gps``:
+    the same worlds with the previous consumer GNSS and no deployment error (files of the
+    previous format, without an ``errors`` section)."""
+    import dataclasses
+
+    from meshtwin.synth.deployment import DeploymentErrors
+
+    for f in sorted(SCENES.glob("synth*.json")):
+        paper, consumer = load_scenario(f), load_scenario(SCENES / "consumer-gps" / f.name)
+        assert paper.ue.gps_noise_m <= 0.3 and paper.ue.gps_receiver == "dgps"
+        assert all(v != 0 for v in dataclasses.astuple(paper.errors)), f.name
+        assert consumer.errors == DeploymentErrors() and consumer.ue.gps_receiver == "consumer"
+        assert "errors" not in (SCENES / "consumer-gps" / f.name).read_text()
+        same = dataclasses.replace(paper, errors=consumer.errors, ue=consumer.ue, source="")
+        assert same == dataclasses.replace(consumer, source="")
