@@ -8,12 +8,16 @@ perception), the four deployment errors that a nominal site file leaves out
 1. per sample, the UE's GPS track (the pass's latest fixes up to the sample, fitted at constant
    velocity, :func:`meshtwin.ue_track.fit_track`) and the azimuth of its position in the
    nominal frame, with its rate of change;
-2. per sample, the UE's azimuth in the installed array frame from its measured beam powers,
-   kept only where the profile is that of one dominant direction (a line of sight:
-   :func:`~meshtwin.sitecal.estimate.los_similarity_floor`);
+2. per sample, the azimuth at which its measured beam powers peak, kept only where the
+   profile is that of one dominant direction (a line of sight:
+   :func:`~meshtwin.sitecal.estimate.los_similarity_floor`); the array responds to the cone
+   angle sin(az) cos(el), so both sides are compared as cone azimuths
+   (:func:`~meshtwin.sitecal.estimate.cone_azimuth_deg`: a UE 6 m away and 2.4 m below the
+   array at 30 deg looks like one at 27.6 deg);
 3. the heading offset and the GPS lag, by a robust fit of (2) against (1) over the samples;
 4. the camera yaw, from the azimuth of the UE's car in the image (the vehicle nearest the
-   UE's array azimuth) against that array azimuth;
+   UE's array azimuth) against that array azimuth (from its beam profile where that is a line
+   of sight, else from its corrected track);
 5. the camera pitch, from the slope of the ground that the nominal camera back-projects.
 
 :func:`calibrated_site` writes the estimates into a copy of the nominal site.
@@ -32,6 +36,8 @@ from meshtwin.classes import VEHICLE_CLASSES
 from meshtwin.constants import UE_TRACK_FIXES
 from meshtwin.sitecal.estimate import (
     beam_azimuths_deg,
+    cone_azimuth_deg,
+    cone_slope,
     fit_camera_yaw,
     fit_ground_pitch,
     fit_heading_and_lag,
@@ -135,16 +141,16 @@ def _azimuth_deg(site, xy: NDArray) -> NDArray:
     return site.bs.azimuth_deg(pts)
 
 
-def _gps_azimuths(ds, rows: Sequence[int], num_fixes: int) -> tuple[NDArray, NDArray, list]:
-    """Per row: the nominal azimuth of its track position, its rate [deg/s], and the track
-    (position, velocity) or None."""
+def _gps_azimuths(ds, rows: Sequence[int], num_fixes: int) -> tuple[NDArray, NDArray, NDArray]:
+    """Per row: the nominal azimuth of its track position [deg], that azimuth's rate [deg/s],
+    and the UE antenna's elevation seen from the array (at the site's nominal UE antenna
+    height) [deg]; NaN where the pass has no track."""
     site = ds.site
     az = np.full(len(rows), np.nan)
     rate = np.full(len(rows), np.nan)
-    tracks = []
+    elevation = np.full(len(rows), np.nan)
     for k, r in enumerate(rows):
         track = _track(ds, int(r), num_fixes)
-        tracks.append(track)
         if track is None:
             continue
         p, v = track
@@ -152,7 +158,9 @@ def _gps_azimuths(ds, rows: Sequence[int], num_fixes: int) -> tuple[NDArray, NDA
         a0, a1 = _azimuth_deg(site, np.stack([p, p + v * RATE_STEP_S]))
         az[k] = a0
         rate[k] = (a1 - a0) / RATE_STEP_S
-    return az, rate, tracks
+        drop = site.ue_antenna_height_m - site.bs_height_m
+        elevation[k] = np.degrees(np.arctan2(drop, np.hypot(*p)))
+    return az, rate, elevation
 
 
 def _ray_azimuths_deg(site) -> NDArray:
@@ -235,14 +243,16 @@ def calibrate_site(
             f"{len(rows)} calibration samples; at least {MIN_CALIBRATION_SAMPLES} are needed"
         )
     site = ds.site
-    gps_az, rate, _ = _gps_azimuths(ds, rows, num_fixes)
+    gps_az, rate, elevation = _gps_azimuths(ds, rows, num_fixes)
     span = (-90.0 + 1.0, 90.0 - 1.0)
     gains = lambda a: pattern_at(site.l2, a)  # noqa: E731
     beam_az, similarity = beam_azimuths_deg(ds.powers[rows], gains, span)
     width = np.min(beam_widths_deg(site.l2, site.spacing_wavelengths, site.element_pattern))
     beam_az[~(similarity >= los_similarity_floor(gains, float(width)))] = np.nan
+    # the profile peaks at the wave's cone azimuth: compare like with like
+    gps_cone = cone_azimuth_deg(gps_az, elevation)
     try:
-        hl = fit_heading_and_lag(beam_az, gps_az, rate)
+        hl = fit_heading_and_lag(beam_az, gps_cone, rate, cone_slope(gps_az, elevation))
     except ValueError:
         hl = None
     if hl is None or np.count_nonzero(hl.inliers) < MIN_FIT_SAMPLES:
@@ -252,7 +262,12 @@ def calibrate_site(
             "that agree (a blocked or missing line of sight, or passes too short for a track)"
         )
     offset, lag = (float(v) for v in hl.values)
-    array_az = gps_az + rate * lag + offset  # the UE in the installed array frame
+    # the UE in the installed array frame: from its beam profile where that is a line of sight
+    # (independent of the heading and lag fit), else from its corrected GPS track
+    with np.errstate(invalid="ignore"):
+        sine = np.sin(np.radians(beam_az)) / np.cos(np.radians(elevation))
+        from_beams = np.degrees(np.arcsin(np.where(np.abs(sine) <= 1.0, sine, np.nan)))
+    array_az = np.where(np.isfinite(from_beams), from_beams, gps_az + rate * lag + offset)
     ray_az = _ray_azimuths_deg(site)
     img_az = np.full(len(rows), np.nan)
     pitches, pitch_sigmas = [], []

@@ -27,6 +27,8 @@ from numpy.typing import ArrayLike, NDArray
 __all__ = [
     "LineFit",
     "beam_azimuths_deg",
+    "cone_azimuth_deg",
+    "cone_slope",
     "fit_camera_yaw",
     "fit_ground_pitch",
     "fit_heading_and_lag",
@@ -158,17 +160,38 @@ def _robust_lstsq(design: NDArray, target: NDArray) -> LineFit:
     return LineFit(coef, np.sqrt(np.diag(cov)), keep, res_sigma)
 
 
+def cone_azimuth_deg(azimuth_deg: ArrayLike, elevation_deg: ArrayLike) -> NDArray:
+    """The azimuth at which a horizontal-cut beam pattern sees a wave from (azimuth,
+    elevation): a linear array along the BS frame's y axis responds to sin(az) cos(el) alone,
+    so a wave from below the array's height looks like one from asin(sin(az) cos(el)), nearer
+    the boresight [deg]."""
+    a, e = np.radians(azimuth_deg), np.radians(elevation_deg)
+    return np.degrees(np.arcsin(np.clip(np.sin(a) * np.cos(e), -1.0, 1.0)))
+
+
+def cone_slope(azimuth_deg: ArrayLike, elevation_deg: ArrayLike) -> NDArray:
+    """d :func:`cone_azimuth_deg` / d azimuth (dimensionless; 1 at elevation 0)."""
+    a, e = np.radians(azimuth_deg), np.radians(elevation_deg)
+    s = np.sin(a) * np.cos(e)
+    return np.cos(a) * np.cos(e) / np.sqrt(np.maximum(1.0 - s * s, 1e-12))
+
+
 def fit_heading_and_lag(
-    beam_azimuth_deg: ArrayLike, gps_azimuth_deg: ArrayLike, gps_azimuth_rate_dps: ArrayLike
+    beam_azimuth_deg: ArrayLike,
+    gps_azimuth_deg: ArrayLike,
+    gps_azimuth_rate_dps: ArrayLike,
+    slope: ArrayLike | None = None,
 ) -> LineFit:
     """The BS heading offset and the GPS lag from per-sample azimuths.
 
-    Model: ``beam = gps + offset + rate * lag``, with ``beam`` the UE's azimuth in the installed
-    array frame (:func:`beam_azimuths_deg`), ``gps`` the azimuth of its GPS track position in
-    the nominal frame and ``rate`` that azimuth's rate of change (the fix is the position
-    ``lag`` seconds before the measurement). The installed heading is the nominal one plus
-    ``offset`` (a compass bearing turns clockwise, an azimuth counter-clockwise, and the nominal
-    azimuth of a point is its installed one minus the offset).
+    Model: ``beam = gps + slope * (offset + rate * lag)``, with ``beam`` the azimuth at which
+    the UE's measured beam profile peaks (:func:`beam_azimuths_deg`), ``gps`` the same for its
+    GPS track position in the nominal frame, ``rate`` the track's true azimuth rate of change
+    (the fix is the position ``lag`` seconds before the measurement) and ``slope`` how fast
+    ``beam`` moves with the true azimuth (:func:`cone_slope`: 1 where the UE is at the array's
+    height). The installed heading is the nominal one plus ``offset`` (a compass bearing turns
+    clockwise, an azimuth counter-clockwise, and the nominal azimuth of a point is its
+    installed one minus the offset).
 
     Parameters
     ----------
@@ -176,6 +199,8 @@ def fit_heading_and_lag(
         [deg]; NaN leaves a sample out.
     gps_azimuth_rate_dps : array_like, shape (n,)
         [deg/s].
+    slope : array_like, shape (n,), optional
+        Default 1.
 
     Returns
     -------
@@ -185,9 +210,10 @@ def fit_heading_and_lag(
     beam = np.asarray(beam_azimuth_deg, dtype=np.float64)
     gps = np.asarray(gps_azimuth_deg, dtype=np.float64)
     rate = np.asarray(gps_azimuth_rate_dps, dtype=np.float64)
-    if not beam.shape == gps.shape == rate.shape or beam.ndim != 1:
-        raise ValueError("fit_heading_and_lag: expected three arrays of the same shape (n,)")
-    design = np.stack([np.ones_like(rate), rate], axis=1)
+    gain = np.ones_like(rate) if slope is None else np.asarray(slope, dtype=np.float64)
+    if not beam.shape == gps.shape == rate.shape == gain.shape or beam.ndim != 1:
+        raise ValueError("fit_heading_and_lag: expected arrays of the same shape (n,)")
+    design = np.stack([gain, gain * rate], axis=1)
     return _robust_lstsq(design, beam - gps)
 
 

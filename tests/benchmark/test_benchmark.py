@@ -344,8 +344,9 @@ def test_a_rerun_resumes_from_the_kept_stages_with_the_same_results(tiny_run, tm
     run = tmp_path / "r"
     shutil.copytree(out, run)
     kept = sorted(p.name.split(".")[0] for p in (run / "stages").glob("*.pkl"))
-    # one twin stage per perception seed (the tiny run's 2 seeds)
-    twin_stages = ["twins-mesh-frame-seed0", "twins-mesh-frame-seed1"]
+    # one twin stage per perception seed (the tiny run's 2 seeds), and one on the calibrated
+    # sites per seed (here the nominal twins again: no scenario could be calibrated)
+    twin_stages = [f"twins-mesh-{kind}-seed{k}" for kind in ("frame", "calsite") for k in (0, 1)]
     assert kept == sorted(twin_stages + [f"method-{m}" for m in METHODS])
     lines = []
     again = run_benchmark(_tiny_config(SCENES[:2]), run, log=lines.append)
