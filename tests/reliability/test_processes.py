@@ -11,7 +11,7 @@ import time
 import psutil
 import pytest
 
-from tests.processes import default_sigint
+from tests.processes import check_interrupted, default_sigint, interrupt_run
 
 
 def _files(root):
@@ -84,5 +84,20 @@ def test_an_interrupted_generation_ends_in_one_line_and_resumes_to_the_same_file
     assert len(lines) == 1 and "interrupted" in lines[0], err
     assert "Traceback" not in err
     assert not (part / ".meshtwin.lock").exists()
+    subprocess.run([*argv, "--out", str(part)], check=True, capture_output=True)
+    assert _files(part) == _files(whole)
+
+
+def test_a_ctrl_c_to_the_process_group_stops_the_dask_workers_quietly(tiny_file, tmp_path):
+    """Ctrl-C in a terminal reaches every process of the group, the two Dask workers too: one
+    line and exit 130 (no worker's KeyboardInterrupt traceback), no worker left behind, and a
+    rerun that completes the folder as an uninterrupted run writes it."""
+    argv = [sys.executable, "-m", "meshtwin", "synth", str(tiny_file), "--samples", "8"]
+    argv += ["--workers", "2"]
+    whole, part = tmp_path / "whole", tmp_path / "part"
+    subprocess.run([*argv, "--out", str(whole)], check=True, capture_output=True)
+    code, err, children = interrupt_run(argv, part, "sigint-group", ".records/*", timeout_s=120)
+    check_interrupted("sigint-group", code, err, children, "meshtwin synth")
+    assert len(children) >= 2  # the cluster had started its workers
     subprocess.run([*argv, "--out", str(part)], check=True, capture_output=True)
     assert _files(part) == _files(whole)

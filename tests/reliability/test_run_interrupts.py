@@ -11,19 +11,15 @@ marker, as a run stopped after its data stage leaves them), so that the interrup
 twin stage within seconds; ``tests/reliability/test_processes.py`` interrupts the generation."""
 
 import json
-import os
 import shutil
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
-import psutil
 import pytest
 
 from meshtwin.cli._outdir import RUN_MARKERS
-from tests.processes import default_sigint
+from tests.processes import INTERRUPTS, check_interrupted, interrupt_run
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -61,15 +57,6 @@ VOLATILE_RESULTS = ("timings_s", "method_seconds_per_test_sample", "resumed_stag
 
 #: Lines of report.md that hold wall times: its "Wall time" line and its seconds table.
 VOLATILE_REPORT = ("Wall time", "Time per test sample", "| method | seconds |")
-
-#: How each interrupt is sent: (signal, to the whole process group?).
-INTERRUPTS = {
-    "sigint-group": (signal.SIGINT, True),
-    "sigint-main": (signal.SIGINT, False),
-    "sigterm-group": (signal.SIGTERM, True),
-    "sigterm-main": (signal.SIGTERM, False),
-    "sigkill-main": (signal.SIGKILL, False),
-}
 
 
 def _normalised(path: Path) -> bytes:
@@ -109,51 +96,6 @@ def _run(argv, out: Path) -> None:
     assert done.returncode == 0, done.stderr[-2000:]
 
 
-def _interrupt(argv, out: Path, how: str, after: str, timeout_s: float = 600) -> tuple:
-    """Start the run, wait until a file matching ``after`` exists below ``out``, send the
-    interrupt ``how`` (:data:`INTERRUPTS`), and return (exit status, stderr, the processes
-    the run had started)."""
-    sig, group = INTERRUPTS[how]
-    proc = subprocess.Popen(
-        [*argv, "--out", str(out)],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,  # its own process group, so that a group signal spares pytest
-        preexec_fn=default_sigint,
-    )
-    try:
-        deadline = time.monotonic() + timeout_s
-        while not any(out.glob(after)):
-            assert proc.poll() is None, f"the run ended before {after} appeared"
-            assert time.monotonic() < deadline, f"no {after} within {timeout_s} s"
-            time.sleep(0.05)
-        assert proc.poll() is None, "the run ended before the interrupt"
-        children = psutil.Process(proc.pid).children(recursive=True)
-        if group:
-            os.killpg(proc.pid, sig)
-        else:
-            proc.send_signal(sig)
-        _, err = proc.communicate(timeout=90)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.communicate()
-    return proc.returncode, err, children
-
-
-def _check_interrupted(how: str, code: int, err: str, children, prog: str) -> None:
-    _, alive = psutil.wait_procs(children, timeout=30)
-    assert not alive, [p.cmdline() for p in alive]
-    if INTERRUPTS[how][0] == signal.SIGKILL:
-        assert code == -signal.SIGKILL
-        return
-    assert code == 130, err[-2000:]
-    assert "Traceback" not in err, err[-2000:]
-    lines = [ln for ln in err.replace("\r", "\n").splitlines() if ln.startswith(prog)]
-    assert len(lines) == 1 and "interrupted" in lines[0], err[-2000:]
-
-
 @pytest.fixture(scope="module")
 def paper_tables_whole(tmp_path_factory):
     out = tmp_path_factory.mktemp("pt") / "whole"
@@ -175,8 +117,8 @@ def test_an_interrupted_paper_tables_run_ends_cleanly_and_resumes_to_the_same_fi
     whole, files = paper_tables_whole
     part = _from_data_of(whole, tmp_path / "part")
     # the second perception seed's twins are being built: the first seed's stage is kept
-    code, err, children = _interrupt(PAPER_TABLES, part, how, "stages/twins-seed0.*.pkl")
-    _check_interrupted(how, code, err, children, "paper_tables")
+    code, err, children = interrupt_run(PAPER_TABLES, part, how, "stages/twins-seed0.*.pkl")
+    check_interrupted(how, code, err, children, "paper_tables")
     assert not (part / "results.json").exists()
     _run(PAPER_TABLES, part)
     assert _outputs(part) == files
@@ -194,7 +136,7 @@ def demo_whole(tmp_path_factory):
 def test_an_interrupted_demo_ends_cleanly_and_resumes_to_the_same_files(demo_whole, tmp_path, how):
     whole, files = demo_whole
     part = _from_data_of(whole, tmp_path / "part")
-    code, err, children = _interrupt(DEMO, part, how, "stages/twins-mesh-seed0.*.pkl")
-    _check_interrupted(how, code, err, children, "meshtwin demo")
+    code, err, children = interrupt_run(DEMO, part, how, "stages/twins-mesh-seed0.*.pkl")
+    check_interrupted(how, code, err, children, "meshtwin demo")
     _run(DEMO, part)
     assert _outputs(part) == files
