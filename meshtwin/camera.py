@@ -159,6 +159,25 @@ def pixel_centres(
     return np.stack(np.broadcast_arrays(u[None, :], v[:, None]), axis=-1)
 
 
+def _normalised(
+    uv_px: ArrayLike, intrinsics: CameraIntrinsics, what: str
+) -> tuple[NDArray, NDArray]:
+    """Pixel coordinates (..., 2) [px] -> image coordinates (x, y), each (...), normalised by
+    the focal length about the principal point; ``what`` names the caller's argument."""
+    uv = np.asarray(uv_px, dtype=np.float64)
+    if uv.ndim == 0 or uv.shape[-1] != 2:
+        raise ValueError(f"{what}: expected shape (..., 2), got {np.shape(uv_px)}")
+    x = (uv[..., 0] - intrinsics.cx_px) / intrinsics.fx_px
+    y = (uv[..., 1] - intrinsics.cy_px) / intrinsics.fy_px
+    return x, y
+
+
+def _pixels(x: NDArray, y: NDArray, intrinsics: CameraIntrinsics) -> NDArray:
+    return np.stack(
+        [x * intrinsics.fx_px + intrinsics.cx_px, y * intrinsics.fy_px + intrinsics.cy_px], -1
+    )
+
+
 def pixel_to_ray(uv_px: ArrayLike, intrinsics: CameraIntrinsics) -> NDArray:
     """Unit viewing rays in the camera frame through pixel coordinates.
 
@@ -173,11 +192,7 @@ def pixel_to_ray(uv_px: ArrayLike, intrinsics: CameraIntrinsics) -> NDArray:
     ndarray, shape (..., 3)
         Unit direction vectors (x right, y down, z forward); z > 0.
     """
-    uv = np.asarray(uv_px, dtype=np.float64)
-    if uv.ndim == 0 or uv.shape[-1] != 2:
-        raise ValueError(f"pixel_to_ray(uv_px): expected shape (..., 2), got {np.shape(uv_px)}")
-    x = (uv[..., 0] - intrinsics.cx_px) / intrinsics.fx_px
-    y = (uv[..., 1] - intrinsics.cy_px) / intrinsics.fy_px
+    x, y = _normalised(uv_px, intrinsics, "pixel_to_ray(uv_px)")
     d = np.stack([x, y, np.ones_like(x)], axis=-1)
     return d / np.linalg.norm(d, axis=-1, keepdims=True)
 
@@ -287,21 +302,6 @@ def in_image(uv_px: ArrayLike, intrinsics: CameraIntrinsics) -> NDArray:
 # --- Lens distortion ---------------------------------------------------------------------------
 
 
-def _normalised(uv_px: ArrayLike, intrinsics: CameraIntrinsics) -> tuple[NDArray, NDArray]:
-    uv = np.asarray(uv_px, dtype=np.float64)
-    if uv.ndim == 0 or uv.shape[-1] != 2:
-        raise ValueError(f"expected pixel coordinates of shape (..., 2), got {np.shape(uv_px)}")
-    x = (uv[..., 0] - intrinsics.cx_px) / intrinsics.fx_px
-    y = (uv[..., 1] - intrinsics.cy_px) / intrinsics.fy_px
-    return x, y
-
-
-def _pixels(x: NDArray, y: NDArray, intrinsics: CameraIntrinsics) -> NDArray:
-    return np.stack(
-        [x * intrinsics.fx_px + intrinsics.cx_px, y * intrinsics.fy_px + intrinsics.cy_px], -1
-    )
-
-
 def undistort_division(
     uv_px: ArrayLike, intrinsics: CameraIntrinsics, coefficient: float
 ) -> NDArray:
@@ -326,7 +326,7 @@ def undistort_division(
     ndarray, shape (..., 2)
         Ideal pixel coordinates [px].
     """
-    x, y = _normalised(uv_px, intrinsics)
+    x, y = _normalised(uv_px, intrinsics, "undistort_division(uv_px)")
     scale = 1.0 / (1.0 + float(coefficient) * (x * x + y * y))
     return _pixels(x * scale, y * scale, intrinsics)
 
@@ -349,7 +349,7 @@ def distort_division(uv_px: ArrayLike, intrinsics: CameraIntrinsics, coefficient
     ndarray, shape (..., 2)
         Distorted pixel coordinates [px].
     """
-    x, y = _normalised(uv_px, intrinsics)
+    x, y = _normalised(uv_px, intrinsics, "distort_division(uv_px)")
     c = float(coefficient)
     r2 = x * x + y * y
     with np.errstate(invalid="ignore", divide="ignore"):

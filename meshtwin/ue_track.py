@@ -30,6 +30,7 @@ from meshtwin.constants import (
 __all__ = [
     "TrackFit",
     "fit_track",
+    "pass_fixes",
     "time_stamp_s",
     "track_error_m",
     "track_for_row",
@@ -257,6 +258,27 @@ def track_times(stamps: list[str], sample_index: ArrayLike) -> tuple[NDArray, st
     return np.asarray(sample_index, dtype=np.float64).reshape(-1), "sample_index"
 
 
+def pass_fixes(ds, row: int, num_fixes: int) -> tuple[NDArray, NDArray, NDArray, str]:
+    """The fixes a row's UE track is fitted through: the newest fix of the row and of the latest
+    earlier rows of its pass (:func:`meshtwin.sitetwin.rows.pass_rows`; never a later row).
+
+    Returns
+    -------
+    rows : ndarray of int, shape (n,)
+        The rows, in sample-index order; the row itself is the last.
+    fixes_latlon_deg : ndarray, shape (n, 2)
+        Their newest fixes (latitude, longitude) [deg]; NaN as the dataset holds it.
+    times : ndarray, shape (n,)
+        And kind, ``"time_stamp"`` [s] or ``"sample_index"`` (:func:`track_times`).
+    """
+    from meshtwin.sitetwin.rows import pass_rows
+
+    rows = pass_rows(ds.index, ds.seq_index, row, num_fixes)
+    newest = np.stack([np.asarray(ds.ue_latlon_deg[r]).reshape(-1, 2)[-1] for r in rows])
+    times, kind = track_times([ds.time_stamp[r] for r in rows], ds.index[rows])
+    return rows, newest, times, kind
+
+
 def track_for_row(ds, row: int, num_fixes: int) -> tuple[NDArray, NDArray, dict]:
     """The UE's fitted GPS position for one dataset row from the latest fixes of its pass.
 
@@ -287,18 +309,15 @@ def track_for_row(ds, row: int, num_fixes: int) -> tuple[NDArray, NDArray, dict]
         indices of the fixes rejected as outliers, :func:`fit_track`).
     """
     from meshtwin.gps import enu_to_latlon, latlon_to_enu
-    from meshtwin.sitetwin.rows import pass_rows
 
     own = np.asarray(ds.ue_latlon_deg[row], dtype=np.float64).reshape(-1, 2)
     if int(num_fixes) == 1:
         info = {"fixes": 1, "times": None, "shift_m": 0.0, "heading_known": None, "rejected": []}
         return own[-1], own, info
-    rows = pass_rows(ds.index, ds.seq_index, row, num_fixes)
     site = ds.site
     ref = site.bs_latlon_deg
-    newest = np.stack([np.asarray(ds.ue_latlon_deg[r]).reshape(-1, 2)[-1] for r in rows])
+    rows, newest, times, kind = pass_fixes(ds, row, num_fixes)
     xy = latlon_to_enu(newest[:, 0], newest[:, 1], *ref)[:, :2]
-    times, kind = track_times([ds.time_stamp[r] for r in rows], ds.index[rows])
     fit = fit_track(xy, times, site.ue_gps_sigma_m)
     info = {"fixes": fit.num_fixes, "times": kind, "shift_m": 0.0, "heading_known": False}
     info["rejected"] = [int(ds.index[rows[k]]) for k in fit.rejected]

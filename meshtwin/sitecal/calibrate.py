@@ -31,7 +31,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from meshtwin.camera import pixel_centres, pixel_to_ray, rotation_camera_to_bs
+from meshtwin.camera import depth_to_points, pixel_centres, pixel_to_ray, rotation_camera_to_bs
 from meshtwin.classes import VEHICLE_CLASSES
 from meshtwin.constants import UE_TRACK_FIXES
 from meshtwin.sitecal.estimate import (
@@ -43,6 +43,7 @@ from meshtwin.sitecal.estimate import (
     fit_heading_and_lag,
     image_azimuths_deg,
     los_similarity_floor,
+    robust_mean,
 )
 
 __all__ = [
@@ -119,15 +120,12 @@ def _track(ds, row: int, num_fixes: int) -> tuple[NDArray, NDArray] | None:
     """The UE's fitted position (ENU, (2,) [m]) at the row's newest fix and its velocity
     ((2,) [m/s]), or None where the pass has too few fixes for a velocity."""
     from meshtwin.gps import latlon_to_enu
-    from meshtwin.sitetwin.rows import pass_rows
-    from meshtwin.ue_track import fit_track, track_times
+    from meshtwin.ue_track import fit_track, pass_fixes
 
-    rows = pass_rows(ds.index, ds.seq_index, row, num_fixes)
-    newest = np.stack([np.asarray(ds.ue_latlon_deg[r]).reshape(-1, 2)[-1] for r in rows])
+    _, newest, times, kind = pass_fixes(ds, row, num_fixes)
     if not np.all(np.isfinite(newest)):
         return None
     xy = latlon_to_enu(newest[:, 0], newest[:, 1], *ds.site.bs_latlon_deg)[:, :2]
-    times, kind = track_times([ds.time_stamp[r] for r in rows], ds.index[rows])
     if kind != "time_stamp":
         return None  # a lag in seconds needs the fixes' times in seconds
     fit = fit_track(xy, times, ds.site.ue_gps_sigma_m)
@@ -177,14 +175,9 @@ def _ray_azimuths_deg(site) -> NDArray:
 def _ground_points_bs(site, perception) -> NDArray:
     """The ground pixels (no instance, a finite depth) back-projected with the nominal camera
     into the BS frame, (n, 3) [m]."""
-    k = site.camera.intrinsics
     depth = np.asarray(perception.depth_m, dtype=np.float64)
     ground = (perception.instance_id == 0) & np.isfinite(depth) & (depth > 0)
-    rays = pixel_to_ray(pixel_centres(k), k)[ground]
-    if perception.depth_kind == "z":
-        cam = rays / rays[:, 2:3] * depth[ground][:, None]
-    else:
-        cam = rays * depth[ground][:, None]
+    cam = depth_to_points(depth, site.camera.intrinsics, perception.depth_kind)[ground]
     to_bs = rotation_camera_to_bs(site.camera_tilt_deg, site.camera_roll_deg)
     return cam @ to_bs.T + np.asarray(site.camera_offset_bs_m)
 
@@ -293,7 +286,7 @@ def calibrate_site(
             f"{len(pitches)} of the {len(rows)} images show enough ground for the camera pitch; "
             f"at least {MIN_FIT_SAMPLES} are needed"
         )
-    pitch = fit_camera_yaw(np.asarray(pitches), np.zeros(len(pitches)))  # their robust mean
+    pitch = robust_mean(pitches)
     return SiteCalibration(
         heading_offset_deg=offset,
         heading_offset_sigma_deg=float(hl.sigmas[0]),

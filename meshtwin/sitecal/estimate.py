@@ -34,6 +34,7 @@ __all__ = [
     "fit_heading_and_lag",
     "image_azimuths_deg",
     "los_similarity_floor",
+    "robust_mean",
 ]
 
 #: Step of the azimuth grid on which a measured profile is matched to the patterns [deg]: a
@@ -261,7 +262,14 @@ def fit_camera_yaw(array_azimuth_deg: ArrayLike, image_azimuth_deg: ArrayLike) -
     """
     a = np.asarray(array_azimuth_deg, dtype=np.float64)
     b = np.asarray(image_azimuth_deg, dtype=np.float64)
-    return _robust_lstsq(np.ones((a.size, 1)), a - b)
+    return robust_mean(a - b)
+
+
+def robust_mean(values: ArrayLike) -> LineFit:
+    """The mean of ``values`` (n,) without those farther than :data:`OUTLIER_SIGMAS` robust
+    sigmas from it (:func:`_robust_lstsq` on a constant). ``values = (mean,)``."""
+    v = np.asarray(values, dtype=np.float64).reshape(-1)
+    return _robust_lstsq(np.ones((v.size, 1)), v)
 
 
 def fit_ground_pitch(points_bs_m: ArrayLike, max_range_m: float) -> tuple[float, float]:
