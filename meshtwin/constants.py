@@ -203,6 +203,12 @@ IMAGE_HEIGHT_PX: int = 540
 #: Camera horizontal field of view [deg]. [paper; not confirmed by a public DeepSense file]
 CAMERA_HFOV_DEG: float = 110.0
 
+#: Largest magnitude of a lens's division-model coefficient (site key ``camera.lens_distortion``,
+#: scenario key ``errors.lens_distortion``; :func:`meshtwin.camera.undistort_division`). At
+#: 0.5 a 110-deg camera's corner moves by about half its radius: wider than any rectilinear lens
+#: a site would mount, narrow enough to catch a coefficient given in other units.
+MAX_LENS_DISTORTION: float = 0.5
+
 # --- Image normalisation ------------------------------------------------------------------------
 
 #: ImageNet channel mean (R, G, B) of images scaled to [0, 1] (dimensionless). The usual input

@@ -55,14 +55,21 @@ def frame_seed(run_seed: int, sample_index: int) -> int:
 
 
 def _sidecar_perception(ds, row: int, backend: str, noise: str, seed: int, shape):
-    """Oracle or noisy perception of a synthetic dataset row (from its ground-truth sidecars)."""
+    """Oracle or noisy perception of a synthetic dataset row (from its ground-truth sidecars),
+    undistorted with the site's ``camera_lens_distortion`` (as :func:`meshtwin.workflows.
+    read_image` undistorts an image before a model perceives it)."""
+    from meshtwin.perception.undistort import undistort_perception
+
     if backend == "oracle":
         from meshtwin.perception.oracle import oracle_perception
 
-        return oracle_perception(ds.sidecar_paths[row], shape)
-    from meshtwin.perception.noisy import noisy_perception
+        result = oracle_perception(ds.sidecar_paths[row], shape)
+    else:
+        from meshtwin.perception.noisy import noisy_perception
 
-    return noisy_perception(ds.sidecar_paths[row], noise, seed, shape)
+        result = noisy_perception(ds.sidecar_paths[row], noise, seed, shape)
+    site = ds.site
+    return undistort_perception(result, site.camera.intrinsics, site.camera_lens_distortion)
 
 
 def track_warning(track_info: dict | None) -> str | None:

@@ -16,6 +16,7 @@ from PIL import Image, UnidentifiedImageError
 
 from meshtwin.data.site import Site, load_site
 from meshtwin.perception.base import PerceptionError, PerceptionResult
+from meshtwin.perception.undistort import undistort_image
 from meshtwin.sample_twin import (
     BuildError,
     _sidecar_perception,
@@ -172,7 +173,8 @@ def check_ue_fix(latlon_deg, site: Site, where: str) -> NDArray:
 
 
 def read_image(path: str | Path, site: Site) -> NDArray:
-    """Read an RGB image and check its size against the site's camera.
+    """Read an RGB image, check its size against the site's camera and undistort it with the
+    site's ``camera_lens_distortion`` (:func:`meshtwin.perception.undistort.undistort_image`).
 
     Returns
     -------
@@ -194,7 +196,7 @@ def read_image(path: str | Path, site: Site) -> NDArray:
             f"image {str(p)!r} is {rgb.shape[1]}x{rgb.shape[0]} px, but the site's camera is "
             f"{k.width_px}x{k.height_px} px (fix the image or the site file's camera)"
         )
-    return rgb
+    return undistort_image(rgb, k, site.camera_lens_distortion)
 
 
 def _onnx_perception(models: OnnxModelFiles | None, site: Site):

@@ -18,7 +18,10 @@ Stages and the objects between them::
 * :mod:`~meshtwin.benchmark.runner`: :func:`run_benchmark`, all of it in order.
 """
 
-from meshtwin.benchmark import site_rows  # noqa: F401 (registers the calibrated-site rows)
+from meshtwin.benchmark import (
+    fidelity_errors,  # noqa: F401 (registers the error-source rows)
+    site_rows,  # noqa: F401 (registers the calibrated-site rows)
+)
 from meshtwin.benchmark.methods import (
     Method,
     MethodContext,

@@ -48,6 +48,11 @@ dataset's measured (noisy) powers. The built-in rows, top (best information) to 
                 without its multipath model
 ==============  =================================================================================
 
+On a dataset generated with deployment errors, :mod:`meshtwin.benchmark.fidelity_errors` adds a
+row per error source (``noisy_mild+all+true_heading`` ... ``+true_codebook``, ``+true_site``,
+``+true_site+exact_gps`` and ``gps_los_track+true_site``): the ``dt_mesh`` twin or GPS-LoS told
+the true value of that source, so that each source's cost is visible.
+
 Mesh-mode fallback (as :mod:`meshtwin.benchmark.twins`): where the mesh mode cannot run (the UE
 antenna lies inside a mesh) or finds no path, the row ranks the beams by Eq. 2 of the twin's
 point-mode profile; the counts are in ``diagnostics[row]["fallbacks"]``.
@@ -92,7 +97,12 @@ from meshtwin.benchmark.fidelity_inputs import (
     sample_conditions,
     scenario_for_dataset,
 )
-from meshtwin.benchmark.fidelity_report import fidelity_markdown, write_fidelity
+from meshtwin.benchmark.fidelity_report import (
+    fidelity_markdown,
+    sample_records,
+    settings_record,
+    write_fidelity,
+)
 from meshtwin.benchmark.fidelity_truth import (
     POSITION_TOLERANCE_M,
     true_world_powers,
@@ -107,8 +117,11 @@ __all__ = [
     "FidelityError",
     "FidelitySettings",
     "LadderRow",
+    "RowSkipped",
     "benchmark_test_rows",
     "choose_rows",
+    "completion_row",
+    "dt_mesh_row",
     "fidelity_markdown",
     "get_row",
     "ladder_context",
@@ -119,6 +132,8 @@ __all__ = [
     "sample_conditions",
     "scenario_for_dataset",
     "score_ranking",
+    "steer_at_fixes",
+    "track_fixes",
     "true_world_powers",
     "true_world_scenario",
     "write_fidelity",
@@ -186,6 +201,11 @@ class FidelityContext:
             **extra,
         )
         return mesh_sim_config(cfg)
+
+
+class RowSkipped(Exception):
+    """Raised by a row's function when the dataset lacks what the row needs (the message says
+    what); the row is skipped and the reason recorded in ``settings["skipped"]``."""
 
 
 #: A row: ``fn(ctx, rows) -> ndarray of int, shape (len(rows), 64)``, beams best first.
@@ -347,7 +367,7 @@ COMPLETION_STEPS = (
 )
 
 
-def _completion_row(
+def completion_row(
     perception: str,
     site: bool,
     fields: dict,
@@ -356,9 +376,11 @@ def _completion_row(
     exact_gps: bool = False,
     recall: bool = False,
     track: bool | None = None,
+    l2=None,
 ):
     """``recall``: the benchmark's recall of missed static objects; ``track``: the benchmark's
-    GPS track fit of the UE position (default: with the recall, both read earlier frames)."""
+    GPS track fit of the UE position (default: with the recall, both read earlier frames);
+    ``l2``: the L2 codebook of the twin's beam powers (default: the site's)."""
     track = recall if track is None else track
 
     def row(ctx: FidelityContext, rows: NDArray) -> NDArray:
@@ -380,42 +402,47 @@ def _completion_row(
             ranking=ranking,
             recall_frames=recall_frames,
             gps_track_fixes=cfg.mesh_gps_track_fixes if track else 1,
+            l2=l2,
         )
 
     return row
 
 
 for _suffix, _site, _fields in COMPLETION_STEPS:
-    register_row(f"oracle{_suffix}")(_completion_row("oracle", _site, _fields))
-register_row("noisy_mild")(_completion_row("noisy", False, {}))
-register_row("noisy_mild+all+no_recall")(_completion_row("noisy", False, _ALL, track=True))
+    register_row(f"oracle{_suffix}")(completion_row("oracle", _site, _fields))
+register_row("noisy_mild")(completion_row("noisy", False, {}))
+register_row("noisy_mild+all+no_recall")(completion_row("noisy", False, _ALL, track=True))
 register_row("noisy_mild+all+no_track")(
-    _completion_row("noisy", False, _ALL, recall=True, track=False)
+    completion_row("noisy", False, _ALL, recall=True, track=False)
 )
-register_row("noisy_mild+all")(_completion_row("noisy", False, _ALL, recall=True))
-register_row("noisy_mild+site+all")(_completion_row("noisy", True, _ALL))
-_all_row = functools.partial(_completion_row, "noisy", False, _ALL, recall=True)
-register_row("noisy_mild+all+coherent")(_all_row("coherent"))
-register_row("noisy_mild+all+hedged")(_all_row(ranking="hedged"))
-register_row("noisy_mild+all+exact_gps")(_all_row(exact_gps=True))
+register_row("noisy_mild+all")(completion_row("noisy", False, _ALL, recall=True))
+register_row("noisy_mild+site+all")(completion_row("noisy", True, _ALL))
+#: ``dt_mesh_row(**kw)``: the row function of the benchmark's ``dt_mesh`` twin (every completion
+#: step, the recall and the track fit), with :func:`completion_row`'s other keywords.
+dt_mesh_row = functools.partial(completion_row, "noisy", False, _ALL, recall=True)
+register_row("noisy_mild+all+coherent")(dt_mesh_row("coherent"))
+register_row("noisy_mild+all+hedged")(dt_mesh_row(ranking="hedged"))
+register_row("noisy_mild+all+exact_gps")(dt_mesh_row(exact_gps=True))
 
 
-def _steer_at_fixes(ctx: FidelityContext, fixes_latlon_deg: NDArray) -> NDArray:
-    """GPS-LoS rankings for GPS fixes (latitude, longitude) [deg], shape (N, 2)."""
+def steer_at_fixes(ctx: FidelityContext, fixes_latlon_deg: NDArray, l2=None) -> NDArray:
+    """GPS-LoS rankings for GPS fixes (latitude, longitude) [deg], shape (N, 2), with the site's
+    L2 codebook or ``l2``."""
     from meshtwin.baselines.gps_los import gps_los_ranking, ue_azimuth_deg
 
     site = ctx.ds.site
     azimuth = ue_azimuth_deg(fixes_latlon_deg, site.bs_latlon_deg, site.bs)
-    return gps_los_ranking(azimuth, site.l2)
+    return gps_los_ranking(azimuth, site.l2 if l2 is None else l2)
 
 
 @register_row("gps_los")
 def _gps_los(ctx: FidelityContext, rows: NDArray) -> NDArray:
     fixes = [np.asarray(ctx.ds.ue_latlon_deg[r]).reshape(-1, 2)[-1] for r in rows]
-    return _steer_at_fixes(ctx, np.stack(fixes))
+    return steer_at_fixes(ctx, np.stack(fixes))
 
 
-def _track_fixes() -> int:
+def track_fixes() -> int:
+    """GPS fixes of the benchmark's track fit (``mesh_gps_track_fixes``)."""
     from meshtwin.benchmark.protocol import BenchmarkConfig
 
     return BenchmarkConfig(scenarios=()).mesh_gps_track_fixes
@@ -425,14 +452,14 @@ def _track_fixes() -> int:
 def _gps_los_track(ctx: FidelityContext, rows: NDArray) -> NDArray:
     from meshtwin.ue_track import track_for_row
 
-    n = _track_fixes()
-    return _steer_at_fixes(ctx, np.stack([track_for_row(ctx.ds, int(r), n)[0] for r in rows]))
+    n = track_fixes()
+    return steer_at_fixes(ctx, np.stack([track_for_row(ctx.ds, int(r), n)[0] for r in rows]))
 
 
 @register_row("gps_los_exact")
 def _gps_los_exact(ctx: FidelityContext, rows: NDArray) -> NDArray:
     fixes = [exact_fix_latlon_deg(ctx, r, antenna="radio") for r in rows]
-    return _steer_at_fixes(ctx, np.stack(fixes))
+    return steer_at_fixes(ctx, np.stack(fixes))
 
 
 @register_row("noisy_mild+all+los_only")
@@ -441,7 +468,7 @@ def _twin_los_only(ctx: FidelityContext, rows: NDArray) -> NDArray:
     from meshtwin.sample_twin import twin_for_sample
 
     meshing, seed, noise = _meshing(**_ALL), ctx.settings.seed, ctx.settings.noise
-    fixes = _track_fixes()
+    fixes = track_fixes()
     azimuth = []
     for r in rows:
         twin = twin_for_sample(ctx.ds, int(r), "noisy", noise, seed, meshing, gps_track_fixes=fixes)
@@ -450,57 +477,6 @@ def _twin_los_only(ctx: FidelityContext, rows: NDArray) -> NDArray:
 
 
 # --- the run -----------------------------------------------------------------------------------
-
-
-def _settings_record(ctx: FidelityContext, scenario_file, names, skipped) -> dict:
-    sim = ctx.mesh_sim_config()
-    mesh = {"max_depth": ctx.settings.max_depth, "samples_per_src": ctx.settings.samples_per_src}
-    mesh.update(
-        {k: getattr(sim.trace, k) for k in ("diffuse", "diffraction", "refraction", "seed")}
-    )
-    rec = {
-        "data_dir": str(ctx.ds.root),
-        "scenario": ctx.ds.site.name,
-        "scenario_file": None if scenario_file is None else str(Path(scenario_file).resolve()),
-        "dataset_samples": len(ctx.ds),
-        "samples": int(ctx.rows.size),
-        "sample_choice": "seeded" if ctx.settings.dataset_rows is None else "given rows",
-        "seed": ctx.settings.seed,
-        "noise": ctx.settings.noise,
-        "mesh": mesh,
-        "rows": list(names),
-        "skipped": skipped,
-        "in_view_rule": "true UE azimuth within site.hfov_deg / 2",
-        "hfov_deg": ctx.ds.site.hfov_deg,
-        "l2_span_deg": list(ctx.ds.site.l2_span_deg),
-    }
-    if ctx.scenario is not None:
-        r = ctx.scenario.radio
-        rec["generator_radio"] = {"max_depth": r.max_depth, "samples_per_src": r.samples_per_src}
-    return rec
-
-
-def _sample_records(ctx, rows, conditions, rankings) -> list[dict]:
-    from meshtwin.metrics import best_beam
-
-    best = best_beam(ctx.ds.powers[rows])
-    out = []
-    for i, r in enumerate(rows):
-        side = ctx.sidecars[int(r)]
-        rec = {
-            "row": int(r),
-            "index": int(ctx.ds.index[r]),
-            "seq_index": int(ctx.ds.seq_index[r]),
-            "los_blocked": bool(side["los_blocked"]),
-            "ue_azimuth_deg": float(conditions["ue_azimuth_deg"][i]),
-            "in_view": bool(conditions["in_view"][i]),
-            "beyond_coverage": bool(conditions["beyond_coverage"][i]),
-            "measured_best_beam": int(best[i]),
-            "top3": {name: [int(b) for b in rank[i, :3]] for name, rank in rankings.items()},
-        }
-        rec.update(ctx.notes.get(int(r), {}))
-        out.append(rec)
-    return out
 
 
 def ladder_context(
@@ -580,7 +556,12 @@ def run_ladder(
         diag = ctx.diagnostics.setdefault(row.name, {})
         diag.setdefault("fallbacks", {})
         ta = time.perf_counter()
-        rank = np.asarray(row.fn(ctx, rows))
+        try:
+            rank = np.asarray(row.fn(ctx, rows))
+        except RowSkipped as why:
+            skipped[row.name] = str(why)
+            log(f"fidelity: {row.name}: skipped ({why})")
+            continue
         diag["seconds"] = time.perf_counter() - ta
         if rank.shape != powers.shape:
             raise ValueError(f"ladder row {row.name!r}: rankings {rank.shape}, need {powers.shape}")
@@ -589,8 +570,8 @@ def run_ladder(
         log(f"fidelity: {row.name}: DBA {scored[-1]['dba']:.3f} ({diag['seconds']:.1f} s)")
     return {
         "rows": scored,
-        "samples": _sample_records(ctx, rows, conditions, rankings),
-        "settings": _settings_record(ctx, scenario_file, [r["name"] for r in scored], skipped),
+        "samples": sample_records(ctx, rows, conditions, rankings),
+        "settings": settings_record(ctx, scenario_file, [r["name"] for r in scored], skipped),
         "diagnostics": ctx.diagnostics,
         "wall_s": time.perf_counter() - t0,
     }

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from meshtwin.benchmark.fidelity_inputs import CONDITIONS
 
-__all__ = ["fidelity_markdown", "write_fidelity"]
+__all__ = ["fidelity_markdown", "sample_records", "settings_record", "write_fidelity"]
 
 
 def _cell(x, fmt: str) -> str:
@@ -63,3 +63,56 @@ def write_fidelity(record: dict, out: str | Path) -> tuple[Path, Path]:
     with atomic_write(md) as f:
         f.write(fidelity_markdown(record))
     return js, md
+
+
+def settings_record(ctx, scenario_file, names, skipped) -> dict:
+    """The ``settings`` record of a ladder run (``ctx``: its FidelityContext)."""
+    sim = ctx.mesh_sim_config()
+    mesh = {"max_depth": ctx.settings.max_depth, "samples_per_src": ctx.settings.samples_per_src}
+    mesh.update(
+        {k: getattr(sim.trace, k) for k in ("diffuse", "diffraction", "refraction", "seed")}
+    )
+    rec = {
+        "data_dir": str(ctx.ds.root),
+        "scenario": ctx.ds.site.name,
+        "scenario_file": None if scenario_file is None else str(Path(scenario_file).resolve()),
+        "dataset_samples": len(ctx.ds),
+        "samples": int(ctx.rows.size),
+        "sample_choice": "seeded" if ctx.settings.dataset_rows is None else "given rows",
+        "seed": ctx.settings.seed,
+        "noise": ctx.settings.noise,
+        "mesh": mesh,
+        "rows": list(names),
+        "skipped": skipped,
+        "in_view_rule": "true UE azimuth within site.hfov_deg / 2",
+        "hfov_deg": ctx.ds.site.hfov_deg,
+        "l2_span_deg": list(ctx.ds.site.l2_span_deg),
+    }
+    if ctx.scenario is not None:
+        r = ctx.scenario.radio
+        rec["generator_radio"] = {"max_depth": r.max_depth, "samples_per_src": r.samples_per_src}
+    return rec
+
+
+def sample_records(ctx, rows, conditions, rankings) -> list[dict]:
+    """The ``samples`` records of a ladder run: per sample its conditions and each row's top 3."""
+    from meshtwin.metrics import best_beam
+
+    best = best_beam(ctx.ds.powers[rows])
+    out = []
+    for i, r in enumerate(rows):
+        side = ctx.sidecars[int(r)]
+        rec = {
+            "row": int(r),
+            "index": int(ctx.ds.index[r]),
+            "seq_index": int(ctx.ds.seq_index[r]),
+            "los_blocked": bool(side["los_blocked"]),
+            "ue_azimuth_deg": float(conditions["ue_azimuth_deg"][i]),
+            "in_view": bool(conditions["in_view"][i]),
+            "beyond_coverage": bool(conditions["beyond_coverage"][i]),
+            "measured_best_beam": int(best[i]),
+            "top3": {name: [int(b) for b in rank[i, :3]] for name, rank in rankings.items()},
+        }
+        rec.update(ctx.notes.get(int(r), {}))
+        out.append(rec)
+    return out

@@ -105,6 +105,7 @@ def mesh_twin_rankings(
     ranking: str | None = None,
     recall_frames: int = 0,
     gps_track_fixes: int = 1,
+    l2=None,
 ) -> NDArray:
     """Beams of each row's twin ranked by its mesh-mode beam powers (point-mode fallback).
 
@@ -115,10 +116,11 @@ def mesh_twin_rankings(
     :data:`~meshtwin.benchmark.twins.ALTERNATIVE_RANKINGS` instead of the beam powers' order;
     ``recall_frames``: recall missed static objects from that many earlier rows (per-frame twins
     only: a site twin fuses its static part from earlier frames anyway); ``gps_track_fixes``:
-    place the UE at a fit through that many latest fixes of its pass (per-frame twins only)."""
+    place the UE at a fit through that many latest fixes of its pass (per-frame twins only);
+    ``l2``: the L2 codebook the twin's beam powers are formed with (default: the site's)."""
     from meshtwin.benchmark.twins import mesh_ranks
 
-    l2, l1 = ctx.ds.site.l2, ctx.ds.site.l1
+    l2, l1 = ctx.ds.site.l2 if l2 is None else l2, ctx.ds.site.l1
     sim_cfg = ctx.mesh_sim_config(combining)
     if site and exact_gps:
         raise ValueError("mesh_twin_rankings: site and exact_gps do not combine")

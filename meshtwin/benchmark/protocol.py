@@ -260,6 +260,7 @@ class BenchmarkConfig:
 SCENARIO_SETS = {
     "default": "",
     "consumer-gps": "consumer-gps",
+    "ideal": "ideal",
     "harsh": "harsh",
     "uniform": "uniform",
 }
@@ -269,7 +270,8 @@ SCENARIO_SETS = {
 SCENARIO_SET_HELP = (
     "shipped scenario set: default (scenes/, like the real DeepSense scenarios: DGPS fixes, "
     "an installed heading, camera and codebook that differ from the site file), consumer-gps "
-    "(scenes/consumer-gps/, the previous default: consumer GNSS, no deployment error), harsh "
+    "(scenes/consumer-gps/, the previous default: consumer GNSS, no deployment error), ideal "
+    "(scenes/ideal/, the default ones without any GPS or deployment error), harsh "
     "(scenes/harsh/, the first release's harder scenarios with the 3GPP codebook) or uniform "
     "(scenes/uniform/, the consumer-gps ones without their world variety)"
 )

@@ -24,6 +24,7 @@ from meshtwin.constants import (
     IMAGE_WIDTH_PX,
     L1_SUBARRAY_ELEMENTS,
     L2_CODEBOOK_MODELS,
+    MAX_LENS_DISTORTION,
     NUM_ANTENNAS,
     NUM_L1_BEAMS,
     NUM_L2_BEAMS,
@@ -123,6 +124,14 @@ _KEYS: tuple[_Key, ...] = (
         "number",
         lambda v: _finite(v) and -90.0 <= v <= 90.0,
         "a yaw against the array in [-90, 90] deg",
+        0.0,
+    ),
+    _Key(
+        "camera.lens_distortion",
+        "camera_lens_distortion",
+        "number",
+        lambda v: _finite(v) and abs(v) <= MAX_LENS_DISTORTION,
+        f"a division-model coefficient in [-{MAX_LENS_DISTORTION:g}, {MAX_LENS_DISTORTION:g}]",
         0.0,
     ),
     _Key(

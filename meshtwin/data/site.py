@@ -21,6 +21,7 @@ Schema (JSON, ``"format": "meshtwin-site/2"``)::
         "tilt_deg": 0.0,                     # down-tilt, in [-90, 90]
         "roll_deg": 0.0,                     # roll, clockwise seen from behind the camera
         "yaw_deg": 0.0,                      # optical axis against the boresight, ccw, [-90, 90]
+        "lens_distortion": 0.0,              # radial distortion, division model, [-0.5, 0.5]
         "offset_m": [0.0, 0.0, 0.0]          # camera centre in the BS frame (boresight, left, up)
       },
       "array": {
@@ -59,6 +60,11 @@ roll and sits at the BS position plus ``offset_m`` expressed in the BS frame
 (:meth:`meshtwin.camera.Camera.on_bs`). A nominal site (what an operator knows) has
 ``yaw_deg`` and ``gps_lag_s`` 0; ``meshtwin calibrate`` writes a calibrated site with their
 estimates and a corrected heading.
+
+``lens_distortion`` is the coefficient c of the one-parameter division model
+(:func:`meshtwin.camera.undistort_division`; negative: barrel). Where it is not 0, every image
+and every perception of the site is first moved onto the ideal pinhole grid
+(:mod:`meshtwin.perception.undistort`), so that the twin's back-projection holds.
 """
 
 from __future__ import annotations
@@ -175,6 +181,10 @@ class Site:
     ue_gps_lag_s : float
         How long a UE GPS fix lags behind the beam measurement it is recorded with [s] (0 in a
         nominal site; a calibrated site holds its estimate).
+    camera_lens_distortion : float
+        The camera lens's radial distortion, the coefficient of the division model
+        (dimensionless; 0: a pinhole camera). Images and perceptions are undistorted with it
+        before the twin is built.
     bs : BSPose
         Derived: position (0, 0, bs_height_m) [m] and heading ``bs_heading_deg``.
     camera : Camera
@@ -209,6 +219,7 @@ class Site:
     ue_gps_sigma_m: float = UE_GPS_SIGMA_M
     camera_yaw_deg: float = 0.0
     ue_gps_lag_s: float = 0.0
+    camera_lens_distortion: float = 0.0
     bs: BSPose = dataclasses.field(init=False, repr=False, compare=False)
     camera: Camera = dataclasses.field(init=False, repr=False, compare=False)
     l2: Codebook = dataclasses.field(init=False, repr=False, compare=False)

@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from meshtwin._io import atomic_write, read_json
+from meshtwin.constants import MAX_LENS_DISTORTION
 from meshtwin.synth._checks import ScenarioError, check_in
 
 __all__ = [
@@ -59,7 +60,6 @@ TRUTH_FILE = "ground_truth/deployment.json"
 #: model, narrow enough to catch a unit slip (radians for degrees, milliseconds for seconds).
 MAX_HEADING_OFFSET_DEG = 20.0
 MAX_CAMERA_OFFSET_DEG = 10.0
-MAX_LENS_DISTORTION = 0.5
 MAX_GPS_LAG_S = 1.0
 MAX_BEAM_STEERING_SIGMA_DEG = 5.0
 MAX_BEAM_GAIN_RIPPLE_DB = 6.0

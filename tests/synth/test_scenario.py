@@ -95,3 +95,18 @@ def test_the_default_set_has_the_papers_errors_and_consumer_gps_the_previous_one
         assert "errors" not in (SCENES / "consumer-gps" / f.name).read_text()
         same = dataclasses.replace(paper, errors=consumer.errors, ue=consumer.ue, source="")
         assert same == dataclasses.replace(consumer, source="")
+
+
+def test_the_ideal_set_is_the_default_without_any_error():
+    """``ideal``: the default set's worlds with no GPS noise and no deployment error, every
+    other setting alike (the error-model sweep's third model)."""
+    import dataclasses
+
+    from meshtwin.synth.deployment import DeploymentErrors
+
+    for f in sorted(SCENES.glob("synth*.json")):
+        paper, ideal = load_scenario(f), load_scenario(SCENES / "ideal" / f.name)
+        assert ideal.errors == DeploymentErrors() and ideal.ue.gps_noise_m == 0.0
+        ue = dataclasses.replace(paper.ue, gps_noise_m=0.0)
+        same = dataclasses.replace(paper, errors=ideal.errors, ue=ue, source="")
+        assert same == dataclasses.replace(ideal, source="")
