@@ -7,9 +7,9 @@ noise-free true beam powers), ``true_world`` (the generator's true scene re-trac
 twin's solver settings; needs --scenario), ``oracle`` and ``noisy_mild`` (per-frame mesh twins
 from oracle / noisy-mild perception, Sionna RT), ``gps_los`` and, on data with deployment
 errors, one row per error source (the twin told its true value: ``noisy_mild+all+true_heading``,
-``+true_camera``, ``+true_lens``, ``+true_lag``, ``+true_codebook``, ``+true_site``). Columns: n, DBA, top-1, p50/p95
-top-1 power loss [dB] and DBA per condition (LoS / blocked, UE in / out of the camera's view,
-UE beyond the beams' steering span). See ``meshtwin.benchmark.fidelity``.
+``+true_camera``, ``+true_lens``, ``+true_lag``, ``+true_codebook``, ``+true_site``). Columns:
+n, DBA, top-1, p50/p95 top-1 power loss [dB] and DBA per condition (LoS / blocked, UE in / out
+of the camera's view, UE beyond the beams' steering span). See ``meshtwin.benchmark.fidelity``.
 Writes OUT/fidelity.json and OUT/fidelity.md and prints the table.
 
     .venv/bin/python compare/fidelity.py runs/demo/data/synth31 --samples 20 --out runs/fid \\

@@ -73,7 +73,6 @@ def test_a_distorted_render_is_moved_back_onto_the_pinhole_grid():
 
 
 def test_the_principal_point_stays_and_the_boxes_follow_the_masks():
-    ids, depth = _ideal_scene()
     d_ids, d_depth = _render_distorted()
     back = undistort_perception(_result(d_ids, d_depth), K, C)
     assert back.instance_id[27, 48] == d_ids[27, 48]
@@ -83,7 +82,6 @@ def test_the_principal_point_stays_and_the_boxes_follow_the_masks():
 
 
 def test_an_image_is_moved_like_the_ids():
-    ids, depth = _ideal_scene()
     d_ids, d_depth = _render_distorted()
     rgb = np.repeat(d_ids[..., None].astype(np.uint8) * 40, 3, axis=-1)
     out = undistort_image(rgb, K, C)
