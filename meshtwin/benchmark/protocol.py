@@ -293,7 +293,7 @@ def scenario_files(scenario_set: str = "default") -> tuple[str, ...]:
 
 
 #: ``meshtwin demo`` keeps every DEMO_STRIDE-th sample of each scenario (50 of 600): every pass
-#: is still represented, and the demo finishes in about 15 minutes from nothing on 2 cores.
+#: is still represented, and the demo finishes in about 8 minutes from nothing on 2 cores.
 DEMO_STRIDE = 12
 
 #: The rows ``meshtwin demo`` runs: every kind of method once (the references, the end-to-end
@@ -318,7 +318,7 @@ DEMO_METHODS = (
 def demo_config(scenario_set: str = "default") -> BenchmarkConfig:
     """The small benchmark of ``meshtwin demo``: :data:`DEMO_METHODS` on the four scenarios of
     a set thinned to every :data:`DEMO_STRIDE`-th sample (every pass represented) at 320x180,
-    two seeds (each a perception draw too); about 15 minutes on a 2-core CPU from nothing, less
+    two seeds (each a perception draw too); about 8 minutes on a 2-core CPU from nothing, less
     with its data kept."""
     return BenchmarkConfig(
         scenarios=scenario_files(scenario_set),

@@ -24,8 +24,8 @@ Generate the four synthetic scenarios at reduced size (every 12th sample at
 perception draw), run the demo's rows (the ceiling, GPS-LoS, GPS-LoS-track,
 end-to-end, DT point and DT-Adapt, DT-mesh, DT-mesh-hedged, DT-mesh-Adapt-beams;
 --all-methods for every registered one), print the paper's three tables and
-write report.md, results.json and figures into --out. About 15 minutes from
-nothing on a 2-core CPU. The full benchmark is compare/paper_tables.py.
+write report.md, results.json and figures into --out. About 8 minutes from
+nothing on a 2-core CPU (7.3 min measured). The full benchmark is compare/paper_tables.py.
 """
 
 
