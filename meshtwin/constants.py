@@ -209,6 +209,17 @@ CAMERA_HFOV_DEG: float = 110.0
 #: a site would mount, narrow enough to catch a coefficient given in other units.
 MAX_LENS_DISTORTION: float = 0.5
 
+#: Largest magnitude of an L2 beam's steering offset from its model [deg] (site key
+#: ``codebook.l2.steering_offsets_deg``): the measured codebook's frame sits about 4 deg off its
+#: model [DSM]; 10 deg is seven beam spacings (1.3 deg), beyond which a beam is no longer its
+#: model beam steered.
+MAX_BEAM_OFFSET_DEG: float = 10.0
+
+#: Largest magnitude of an L2 beam's gain offset from its model [dB] (site key
+#: ``codebook.l2.gain_offsets_db``): the measured codebook's peak gains scatter by about
+#: +-1 dB and its edge beams sit 8.6 and 10.8 dB below the best [DSM]; 20 dB bounds both.
+MAX_BEAM_GAIN_OFFSET_DB: float = 20.0
+
 # --- Image normalisation ------------------------------------------------------------------------
 
 #: ImageNet channel mean (R, G, B) of images scaled to [0, 1] (dimensionless). The usual input

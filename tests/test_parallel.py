@@ -107,8 +107,6 @@ def test_the_twin_tasks_give_the_in_process_results(cluster, tiny_ds):
         use_mesh=True,
         frame=True,
         sim_cfg=MeshSimConfig.of(max_depth=1, samples_per_src=5000),
-        l2=tiny_ds.site.l2,
-        l1=tiny_ds.site.l1,
     )
     rows = [0, 2]
     here = dict(run_tasks(twin_task, rows, None, args=(tiny_ds, settings)))

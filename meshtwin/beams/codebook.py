@@ -51,6 +51,7 @@ __all__ = [
     "load_patterns",
     "pattern_at",
     "save_patterns",
+    "steered_weights",
 ]
 
 
@@ -305,6 +306,55 @@ def l1_codebook(
     w = np.zeros((int(num_beams), int(num_antennas)), dtype=np.complex128)
     w[:, first : first + m] = steering_vector(steer, m, spacing_wavelengths) / np.sqrt(m)
     return Codebook("L1", steer, array_patterns(w, spacing_wavelengths, element_pattern), w)
+
+
+def steered_weights(
+    weights: ArrayLike,
+    steering_deg: ArrayLike,
+    offsets_deg: ArrayLike,
+    gains_db: ArrayLike,
+    num_antennas: int = NUM_ANTENNAS,
+    spacing_wavelengths: float = ELEMENT_SPACING_WAVELENGTHS,
+) -> NDArray:
+    """Beams steered off their model by per-beam offsets and scaled by per-beam gains.
+
+    Beam k's weights are multiplied, element by element, by the phase of
+    a(steer_k + offset_k) / a(steer_k), with a the array response (unit modulus): the array
+    factor's peak moves by exactly the offset in sine space, its shape stays. Its power is then
+    scaled by ``10 ** (gain_k / 10)``. How a hardware codebook differs from its model
+    (:func:`meshtwin.synth.deployment.installed_weights`) and how a calibrated site corrects the
+    model (site keys ``codebook.l2.steering_offsets_deg``, ``gain_offsets_db``).
+
+    Parameters
+    ----------
+    weights : array_like, shape (num_beams, num_antennas), complex
+        The model beams' weights.
+    steering_deg : array_like, shape (num_beams,)
+        The model beams' steering angles [deg].
+    offsets_deg : array_like, shape (num_beams,)
+        Steering offsets [deg] (positive: counter-clockwise, like an azimuth).
+    gains_db : array_like, shape (num_beams,)
+        Power gains [dB].
+    num_antennas : int
+    spacing_wavelengths : float
+
+    Returns
+    -------
+    ndarray, shape (num_beams, num_antennas), complex
+    """
+    w = np.asarray(weights, dtype=np.complex128)
+    steer = np.asarray(steering_deg, dtype=np.float64)
+    offsets = np.asarray(offsets_deg, dtype=np.float64)
+    gains = np.asarray(gains_db, dtype=np.float64)
+    if w.ndim != 2 or not (steer.shape == offsets.shape == gains.shape == (w.shape[0],)):
+        raise ValueError(
+            f"steered_weights: {offsets.size} offsets and {gains.size} gains for a codebook of "
+            f"{w.shape[0] if w.ndim == 2 else '?'} beams ({steer.size} steering angles)"
+        )
+    a0 = steering_vector(steer, num_antennas, spacing_wavelengths)
+    a1 = steering_vector(steer + offsets, num_antennas, spacing_wavelengths)
+    ramp = np.exp(1j * (np.angle(a1) - np.angle(a0)))
+    return w * ramp * (10.0 ** (gains / 20.0))[:, None]
 
 
 def pattern_at(codebook: Codebook, azimuth_deg: ArrayLike) -> NDArray:

@@ -4,13 +4,16 @@ at most 100 of the scenario's calibration samples (``trained_on="calibration"``)
 zero-shot rows on the nominal site (``gps_los_track``, ``dt_mesh``).
 
 ============================  ==========================================================
-``gps_los_track_calsite``     ``gps_los_track`` on the calibrated site (heading, GPS lag)
+``gps_los_track_calsite``     ``gps_los_track`` on the calibrated site (heading, GPS lag,
+                              the L2 beams' steering offsets and gains)
 ``dt_mesh_calsite``           ``dt_mesh`` on the calibrated site (heading, camera yaw and
-                              pitch, GPS lag)
+                              pitch, GPS lag, the L2 beams)
 ============================  ==========================================================
 """
 
 from __future__ import annotations
+
+import numpy as np
 
 from meshtwin.benchmark.methods import MethodContext, Prediction, Rankings, _stacked, register
 
@@ -30,8 +33,16 @@ def _gps_los_track_calsite(ctx: MethodContext, seed: int) -> Prediction:
     data, _ = ctx.cached(
         "calibrated-data-seed0", lambda: calibrated_data(ctx.data, ctx.cfg, 0, ctx.log)
     )
-    az = data.ue_azimuths_deg(ctx.data.test_keys, ctx.cfg.mesh_gps_track_fixes)
-    return Prediction(Rankings(gps_los_ranking(az, data.l2), gps_los_ranking(az, data.l1)))
+    keys = ctx.data.test_keys
+    az = data.ue_azimuths_deg(keys, ctx.cfg.mesh_gps_track_fixes)
+    # each sample steered with its own scenario's calibrated beams
+    l2 = np.empty((len(keys), data.l2.num_beams), dtype=np.int64)
+    l1 = np.empty((len(keys), data.l1.num_beams), dtype=np.int64)
+    for name in {name for name, _ in keys}:
+        sel = np.array([k[0] == name for k in keys])
+        site = data.dataset(name).site
+        l2[sel], l1[sel] = gps_los_ranking(az[sel], site.l2), gps_los_ranking(az[sel], site.l1)
+    return Prediction(Rankings(l2, l1))
 
 
 @register(

@@ -200,7 +200,6 @@ class TwinTaskSettings:
     use_mesh, frame : bool
         Run the mesh mode; also simulate the per-frame twin in mesh mode (``dt_mesh_frame``).
     sim_cfg : MeshSimConfig or None
-    l2, l1 : Codebook
     seed : int
         The run seed of the perception (each frame's draw:
         :func:`meshtwin.sample_twin.frame_seed`).
@@ -215,8 +214,6 @@ class TwinTaskSettings:
     use_mesh: bool
     frame: bool
     sim_cfg: object
-    l2: object
-    l1: object
     seed: int = 0
 
 
@@ -240,7 +237,8 @@ class TwinTaskResult:
 
 def twin_task(row: int, ds, settings: TwinTaskSettings) -> TwinTaskResult:
     """Build and simulate the twins of one dataset row: a pure function of its arguments, run
-    on a cluster worker by :func:`simulate_twins` (or in this process)."""
+    on a cluster worker by :func:`simulate_twins` (or in this process). The beam powers are
+    formed with the codebooks of the row's site (``ds.site``: a calibrated site's own beams)."""
     from meshtwin.propagation.point_reflector import simulate_point
     from meshtwin.sample_twin import sample_perception, twin_for_sample
 
@@ -261,20 +259,21 @@ def twin_task(row: int, ds, settings: TwinTaskSettings) -> TwinTaskResult:
             gps_track_fixes=st.gps_track_fixes,
         )
     tb = time.perf_counter()
-    point = simulate_point(frame_twin, st.l2.patterns, st.l1.patterns).profile
+    l2, l1 = ds.site.l2, ds.site.l1
+    point = simulate_point(frame_twin, l2.patterns, l1.patterns).profile
     tc = time.perf_counter()
     seconds["twin"], seconds["point"] = tb - ta, tc - tb
     mesh = rank2 = rank1 = frame2 = frame1 = None
     alt = dict.fromkeys(ALTERNATIVE_RANKINGS) if st.use_mesh else {}
     if st.use_mesh:
-        mesh, rank2, rank1 = mesh_ranks(twin, st.l2, st.l1, st.sim_cfg, point, flags, alt)
+        mesh, rank2, rank1 = mesh_ranks(twin, l2, l1, st.sim_cfg, point, flags, alt)
         td = time.perf_counter()
         seconds["mesh"] = td - tc
         if st.frame:
             if twin is frame_twin:
                 frame2, frame1 = rank2, rank1
             else:
-                _, frame2, frame1 = mesh_ranks(frame_twin, st.l2, st.l1, st.sim_cfg, point, flags)
+                _, frame2, frame1 = mesh_ranks(frame_twin, l2, l1, st.sim_cfg, point, flags)
             seconds["mesh_frame"] = time.perf_counter() - td
     return TwinTaskResult(twin, point, mesh, rank2, rank1, frame2, frame1, flags, seconds, alt)
 
@@ -336,8 +335,6 @@ def simulate_twins(
         use_mesh=use_mesh,
         frame=frame,
         sim_cfg=mesh_sim_config(cfg) if use_mesh else None,
-        l2=data.l2,
-        l1=data.l1,
         seed=int(seed),
     )
     twins, point, mesh, rank2, rank1 = {}, {}, {}, {}, {}

@@ -180,7 +180,9 @@ def run(args: argparse.Namespace) -> int:
         f"{cal.heading_offset_sigma_deg:.2f} deg, GPS lag {1000 * cal.gps_lag_s:+.0f} +- "
         f"{1000 * cal.gps_lag_sigma_s:.0f} ms, camera yaw {cal.camera_yaw_deg:+.2f} +- "
         f"{cal.camera_yaw_sigma_deg:.2f} deg, pitch {cal.camera_pitch_deg:+.2f} +- "
-        f"{cal.camera_pitch_sigma_deg:.2f} deg, from {n} samples "
+        f"{cal.camera_pitch_sigma_deg:.2f} deg, {cal.used['codebook_beams']} beams' steering "
+        f"and gain (main-lobe residual {cal.codebook_model_residual_db:.2f} -> "
+        f"{cal.codebook_residual_db:.2f} dB), from {n} samples "
         f"({cal.used['heading_and_lag']} in line of sight); wrote {out} "
         f"({record['seconds']:.1f} s)"
     )

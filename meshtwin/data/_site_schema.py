@@ -24,6 +24,8 @@ from meshtwin.constants import (
     IMAGE_WIDTH_PX,
     L1_SUBARRAY_ELEMENTS,
     L2_CODEBOOK_MODELS,
+    MAX_BEAM_GAIN_OFFSET_DB,
+    MAX_BEAM_OFFSET_DEG,
     MAX_LENS_DISTORTION,
     NUM_ANTENNAS,
     NUM_L1_BEAMS,
@@ -45,8 +47,9 @@ class _Key:
     """One key of the site file.
 
     ``path`` is the dotted JSON path, ``field`` the :class:`Site` attribute, ``kind`` the JSON type
-    (``"str"``, ``"int"``, ``"number"``, ``"numbers2"``, ``"numbers3"``), ``ok`` the value check on
-    the normalised value and ``expected`` its description for error messages.
+    (``"str"``, ``"int"``, ``"number"``, ``"numbers"`` (a list of any length), ``"numbers2"``,
+    ``"numbers3"``), ``ok`` the value check on the normalised value and ``expected`` its
+    description for error messages.
     """
 
     path: str
@@ -207,6 +210,24 @@ _KEYS: tuple[_Key, ...] = (
         "angle",
     ),
     _Key(
+        "codebook.l2.steering_offsets_deg",
+        "l2_steering_offsets_deg",
+        "numbers",
+        lambda v: all(_finite(x) and abs(x) <= MAX_BEAM_OFFSET_DEG for x in v),
+        f"a list of steering offsets in [-{MAX_BEAM_OFFSET_DEG:g}, {MAX_BEAM_OFFSET_DEG:g}] deg, "
+        "one per L2 beam (or none)",
+        (),
+    ),
+    _Key(
+        "codebook.l2.gain_offsets_db",
+        "l2_gain_offsets_db",
+        "numbers",
+        lambda v: all(_finite(x) and abs(x) <= MAX_BEAM_GAIN_OFFSET_DB for x in v),
+        f"a list of gains in [-{MAX_BEAM_GAIN_OFFSET_DB:g}, {MAX_BEAM_GAIN_OFFSET_DB:g}] dB, "
+        "one per L2 beam (or none)",
+        (),
+    ),
+    _Key(
         "codebook.l1.num_beams",
         "l1_num_beams",
         "int",
@@ -270,6 +291,10 @@ def _normalise(value: Any, kind: str) -> Any:
         if isinstance(value, (int, float, np.integer, np.floating)):
             return float(value)
         raise TypeError
+    if kind == "numbers":
+        if isinstance(value, (str, bytes, Mapping)):
+            raise TypeError
+        return tuple(_normalise(x, "number") for x in value)
     size = 2 if kind == "numbers2" else 3
     if isinstance(value, (str, bytes)):
         raise TypeError
@@ -284,6 +309,7 @@ def _describe_kind(kind: str) -> str:
         "str": "a string",
         "int": "an integer",
         "number": "a number",
+        "numbers": "a list of numbers",
         "numbers2": "a list of 2 numbers",
         "numbers3": "a list of 3 numbers",
     }[kind]

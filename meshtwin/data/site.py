@@ -32,7 +32,9 @@ Schema (JSON, ``"format": "meshtwin-site/2"``)::
       "codebook": {
         "l2": {"model": "deepsense",         # or "3gpp" (see below)
                "num_beams": 64, "span_deg": [-49.0, 35.0],  # default: the model's span
-               "spacing": "angle"},          # or "sine" (3gpp model only)
+               "spacing": "angle",           # or "sine" (3gpp model only)
+               "steering_offsets_deg": [],   # per beam, off the model (a calibrated site)
+               "gain_offsets_db": []},       # per beam, off the model (a calibrated site)
         "l1": {"num_beams": 6, "subarray_elements": 4},
         "patterns_file": "patterns.npz"      # optional, relative to the site file
       },
@@ -61,6 +63,10 @@ roll and sits at the BS position plus ``offset_m`` expressed in the BS frame
 ``yaw_deg`` and ``gps_lag_s`` 0; ``meshtwin calibrate`` writes a calibrated site with their
 estimates and a corrected heading.
 
+``codebook.l2.steering_offsets_deg`` and ``gain_offsets_db`` (both empty, or one value per L2
+beam) turn the model's beams into the hardware's: beam k steered by its offset and scaled by its
+gain (:func:`meshtwin.beams.codebook.steered_weights`); ``meshtwin calibrate`` estimates them.
+
 ``lens_distortion`` is the coefficient c of the one-parameter division model
 (:func:`meshtwin.camera.undistort_division`; negative: barrel). Where it is not 0, every image
 and every perception of the site is first moved onto the ideal pinhole grid
@@ -80,7 +86,14 @@ from typing import Any
 import numpy as np
 
 from meshtwin._io import atomic_write, read_json
-from meshtwin.beams.codebook import Codebook, l1_codebook, l2_codebook, load_patterns
+from meshtwin.beams.codebook import (
+    Codebook,
+    array_patterns,
+    l1_codebook,
+    l2_codebook,
+    load_patterns,
+    steered_weights,
+)
 from meshtwin.beams.hardware import deepsense_l2_codebook, fit_weights
 from meshtwin.camera import BSPose, Camera, CameraIntrinsics
 from meshtwin.constants import (
@@ -185,6 +198,9 @@ class Site:
         The camera lens's radial distortion, the coefficient of the division model
         (dimensionless; 0: a pinhole camera). Images and perceptions are undistorted with it
         before the twin is built.
+    l2_steering_offsets_deg, l2_gain_offsets_db : tuple of float
+        Per L2 beam, its steering offset [deg] and power gain [dB] off the model (both empty:
+        the model itself; else ``l2_num_beams`` values each).
     bs : BSPose
         Derived: position (0, 0, bs_height_m) [m] and heading ``bs_heading_deg``.
     camera : Camera
@@ -220,6 +236,8 @@ class Site:
     camera_yaw_deg: float = 0.0
     ue_gps_lag_s: float = 0.0
     camera_lens_distortion: float = 0.0
+    l2_steering_offsets_deg: tuple[float, ...] = ()
+    l2_gain_offsets_db: tuple[float, ...] = ()
     bs: BSPose = dataclasses.field(init=False, repr=False, compare=False)
     camera: Camera = dataclasses.field(init=False, repr=False, compare=False)
     l2: Codebook = dataclasses.field(init=False, repr=False, compare=False)
@@ -246,6 +264,12 @@ class Site:
             raise ValueError(
                 f"Site.l1_subarray_elements: expected at most num_antennas={self.num_antennas}, "
                 f"got {self.l1_subarray_elements}"
+            )
+        offsets = (len(self.l2_steering_offsets_deg), len(self.l2_gain_offsets_db))
+        if offsets not in ((0, 0), (self.l2_num_beams, self.l2_num_beams)):
+            raise ValueError(
+                "Site.l2_steering_offsets_deg, l2_gain_offsets_db: expected none or "
+                f"l2_num_beams={self.l2_num_beams} values each, got {offsets[0]} and {offsets[1]}"
             )
         if self.patterns_path is not None:
             object.__setattr__(self, "patterns_path", Path(os.path.abspath(self.patterns_path)))
@@ -278,6 +302,21 @@ class Site:
         )
 
     def _build_l2(self) -> Codebook:
+        model = self._model_l2()
+        if not self.l2_steering_offsets_deg:
+            return model
+        w = steered_weights(
+            model.weights,
+            model.steering_deg,
+            self.l2_steering_offsets_deg,
+            self.l2_gain_offsets_db,
+            self.num_antennas,
+            self.spacing_wavelengths,
+        )
+        patterns = array_patterns(w, self.spacing_wavelengths, self.element_pattern)
+        return Codebook(model.name, model.steering_deg, patterns, w)
+
+    def _model_l2(self) -> Codebook:
         if self.patterns_path is not None:
             return _measured_l2(
                 self.patterns_path,
@@ -423,6 +462,19 @@ def site_from_dict(
         raise ValueError(
             f"{source}: key 'codebook.l1.subarray_elements': expected at most "
             f"array.num_antennas={n_ant}, got {m_sub}"
+        )
+    n_beams = fields.get("l2_num_beams", NUM_L2_BEAMS)
+    for key in ("steering_offsets_deg", "gain_offsets_db"):
+        n = len(fields.get(f"l2_{key}", ()))
+        if n not in (0, n_beams):
+            raise ValueError(
+                f"{source}: key 'codebook.l2.{key}': expected none or one value per beam "
+                f"(codebook.l2.num_beams={n_beams}), got {n}"
+            )
+    if len(fields.get("l2_steering_offsets_deg", ())) != len(fields.get("l2_gain_offsets_db", ())):
+        raise ValueError(
+            f"{source}: keys 'codebook.l2.steering_offsets_deg' and 'gain_offsets_db': give both "
+            "or neither"
         )
     patterns = _get(d, _PATTERNS_KEY)
     if patterns is not _MISSING and patterns is not None:

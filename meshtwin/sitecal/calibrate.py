@@ -18,7 +18,10 @@ perception), the four deployment errors that a nominal site file leaves out
 4. the camera yaw, from the azimuth of the UE's car in the image (the vehicle nearest the
    UE's array azimuth) against that array azimuth (from its beam profile where that is a line
    of sight, else from its corrected track);
-5. the camera pitch, from the slope of the ground that the nominal camera back-projects.
+5. the camera pitch, from the slope of the ground that the nominal camera back-projects;
+6. each L2 beam's steering offset and gain against the site's codebook, from the line-of-sight
+   samples of (3) at their corrected track azimuths (:func:`meshtwin.sitecal.codebook.
+   fit_codebook`).
 
 :func:`calibrated_site` writes the estimates into a copy of the nominal site.
 """
@@ -34,6 +37,7 @@ from numpy.typing import NDArray
 from meshtwin.camera import depth_to_points, pixel_centres, pixel_to_ray, rotation_camera_to_bs
 from meshtwin.classes import VEHICLE_CLASSES
 from meshtwin.constants import UE_TRACK_FIXES
+from meshtwin.sitecal.codebook import fit_codebook
 from meshtwin.sitecal.estimate import (
     beam_azimuths_deg,
     cone_azimuth_deg,
@@ -97,7 +101,14 @@ class SiteCalibration:
     samples : int
         Calibration samples given.
     used : dict
-        Samples in each fit's inlier set: ``heading_and_lag``, ``camera_yaw``, ``camera_pitch``.
+        Samples in each fit's inlier set: ``heading_and_lag``, ``camera_yaw``, ``camera_pitch``;
+        and ``codebook_beams``, the beams whose errors were fitted.
+    beam_steering_offsets_deg, beam_gain_offsets_db : tuple of float
+        Per L2 beam, its steering offset [deg] and gain [dB] against the site's codebook (0 for
+        a beam not fitted).
+    codebook_residual_db, codebook_model_residual_db : float
+        RMS residual in dB of the line-of-sight samples' main-lobe powers with the fitted beams
+        and with the site's own (the fit's uncertainty, and what it gained).
     """
 
     heading_offset_deg: float
@@ -110,10 +121,18 @@ class SiteCalibration:
     camera_pitch_sigma_deg: float
     samples: int
     used: dict
+    beam_steering_offsets_deg: tuple = ()
+    beam_gain_offsets_db: tuple = ()
+    codebook_residual_db: float = float("nan")
+    codebook_model_residual_db: float = float("nan")
 
     def to_dict(self) -> dict:
-        """Plain JSON values."""
-        return dataclasses.asdict(self)
+        """Plain JSON values (a NaN residual, of a fit without beams, as None)."""
+        out = dataclasses.asdict(self)
+        for key in ("codebook_residual_db", "codebook_model_residual_db"):
+            if not np.isfinite(out[key]):
+                out[key] = None
+        return out
 
 
 def _track(ds, row: int, num_fixes: int) -> tuple[NDArray, NDArray] | None:
@@ -287,6 +306,11 @@ def calibrate_site(
             f"at least {MIN_FIT_SAMPLES} are needed"
         )
     pitch = robust_mean(pitches)
+    los = hl.inliers & np.isfinite(gps_cone)
+    theta = cone_azimuth_deg(gps_az[los] + rate[los] * lag + offset, elevation[los])
+    beams = fit_codebook(
+        ds.powers[rows][los], theta, site.l2.weights, site.l2.steering_deg, site.spacing_wavelengths
+    )
     return SiteCalibration(
         heading_offset_deg=offset,
         heading_offset_sigma_deg=float(hl.sigmas[0]),
@@ -301,17 +325,37 @@ def calibrate_site(
             "heading_and_lag": int(np.count_nonzero(hl.inliers)),
             "camera_yaw": int(np.count_nonzero(yaw.inliers)),
             "camera_pitch": int(np.count_nonzero(pitch.inliers)),
+            "codebook_beams": int(np.count_nonzero(beams.fitted)),
         },
+        beam_steering_offsets_deg=tuple(float(v) for v in beams.offsets_deg),
+        beam_gain_offsets_db=tuple(float(v) for v in beams.gains_db),
+        codebook_residual_db=beams.residual_db,
+        codebook_model_residual_db=beams.model_residual_db,
     )
 
 
 def calibrated_site(site, calibration: SiteCalibration):
     """A copy of the nominal ``site`` with the estimates: the heading corrected by the offset,
-    the camera's yaw and extra down-tilt, and the GPS lag."""
+    the camera's yaw and extra down-tilt, the GPS lag, and the L2 beams' steering offsets and
+    gains (added to those the site already holds: each estimate is an increment)."""
+    beams = {}
+    if any(calibration.beam_steering_offsets_deg) or any(calibration.beam_gain_offsets_db):
+        n = site.l2_num_beams
+        old_offsets = np.asarray(site.l2_steering_offsets_deg or np.zeros(n))
+        old_gains = np.asarray(site.l2_gain_offsets_db or np.zeros(n))
+        beams = {
+            "l2_steering_offsets_deg": tuple(
+                float(v) for v in old_offsets + np.asarray(calibration.beam_steering_offsets_deg)
+            ),
+            "l2_gain_offsets_db": tuple(
+                float(v) for v in old_gains + np.asarray(calibration.beam_gain_offsets_db)
+            ),
+        }
     return dataclasses.replace(
         site,
         bs_heading_deg=float((site.bs_heading_deg + calibration.heading_offset_deg) % 360.0),
         camera_yaw_deg=site.camera_yaw_deg + calibration.camera_yaw_deg,
         camera_tilt_deg=site.camera_tilt_deg + calibration.camera_pitch_deg,
         ue_gps_lag_s=site.ue_gps_lag_s + calibration.gps_lag_s,
+        **beams,
     )

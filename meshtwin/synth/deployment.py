@@ -227,10 +227,8 @@ def installed_weights(
 ) -> NDArray:
     """The true combining weights of a hardware codebook whose model is ``weights``.
 
-    Beam k is steered from ``steering_deg[k]`` to ``steering_deg[k] + offset_k``: its weights
-    are multiplied, element by element, by the phase of a(steer + offset) / a(steer), with a the
-    array response (unit modulus), which moves the array factor's peak by exactly the offset in
-    sine space; its power is then scaled by ``10 ** (gain_k / 10)``.
+    Beam k is steered from ``steering_deg[k]`` to ``steering_deg[k] + offset_k`` and its power
+    scaled by ``10 ** (gain_k / 10)`` (:func:`meshtwin.beams.codebook.steered_weights`).
 
     Parameters
     ----------
@@ -247,22 +245,26 @@ def installed_weights(
     -------
     ndarray, shape (num_beams, num_antennas), complex
     """
-    from meshtwin.beams.array import steering_vector
+    from meshtwin.beams.codebook import steered_weights
 
     w = np.asarray(weights, dtype=np.complex128)
     if truth.beam_steering_offset_deg.size == 0:
         return w
-    steer = np.asarray(steering_deg, dtype=np.float64)
-    if truth.beam_steering_offset_deg.shape != steer.shape or w.shape[0] != steer.size:
+    if truth.beam_steering_offset_deg.shape != np.shape(steering_deg) or w.shape[0] != np.size(
+        steering_deg
+    ):
         raise ValueError(
             f"installed_weights: {truth.beam_steering_offset_deg.size} beam offsets for a "
             f"codebook of {w.shape[0]} beams"
         )
-    a0 = steering_vector(steer, num_antennas, spacing_wavelengths)
-    a1 = steering_vector(steer + truth.beam_steering_offset_deg, num_antennas, spacing_wavelengths)
-    ramp = np.exp(1j * (np.angle(a1) - np.angle(a0)))
-    amplitude = 10.0 ** (truth.beam_gain_db / 20.0)
-    return w * ramp * amplitude[:, None]
+    return steered_weights(
+        w,
+        steering_deg,
+        truth.beam_steering_offset_deg,
+        truth.beam_gain_db,
+        num_antennas,
+        spacing_wavelengths,
+    )
 
 
 def installed_heading_deg(nominal_heading_deg: float, truth: DeploymentTruth) -> float:

@@ -164,6 +164,8 @@ def test_unknown_key_is_named_with_its_path(tmp_path):
         ("ue", "antenna_height_m", True, r"'ue\.antenna_height_m': expected a number, got bool"),
         ("ue", "gps_sigma_m", -0.5, r"'ue\.gps_sigma_m': expected a finite standard deviation"),
         ("bs", "latitude_deg", 95.0, r"'bs\.latitude_deg': expected a latitude in \[-90, 90\]"),
+        ("camera", "lens_distortion", 0.8, r"'camera\.lens_distortion': expected a division"),
+        ("camera", "lens_distortion", "k", r"'camera\.lens_distortion': expected a number"),
     ],
 )
 def test_wrong_types_and_values_are_named(section, key, value, match):
@@ -263,3 +265,39 @@ def test_direct_construction_is_checked():
         _site(l2_spacing="log")
     with pytest.raises(ValueError, match="save_site"):
         save_site({"name": "x"}, "x.json")
+
+
+def test_a_calibrated_codebook_and_lens_round_trip(tmp_path):
+    """The keys a calibrated site adds: the lens coefficient and the L2 beams' steering offsets
+    and gains, whose beams are the model's steered (the pattern's peak moves by the offset)."""
+    n = 32
+    offsets = tuple(np.linspace(-2.0, 2.0, n))
+    site = _site(
+        camera_lens_distortion=-0.05,
+        l2_steering_offsets_deg=offsets,
+        l2_gain_offsets_db=(-1.0,) * n,
+    )
+    back = load_site(save_site(site, tmp_path / "site.json"))
+    assert back == site and back.camera_lens_distortion == -0.05
+    np.testing.assert_array_equal(back.l2.patterns, site.l2.patterns)
+    model = _site()
+    np.testing.assert_allclose(
+        site.l2.patterns.max(axis=1), model.l2.patterns.max(axis=1) * 10**-0.1, rtol=0.05
+    )
+    assert np.argmax(site.l2.patterns[0]) < np.argmax(model.l2.patterns[0])  # steered by -2 deg
+
+
+@pytest.mark.parametrize(
+    ("offsets", "gains", "match"),
+    [
+        ([0.0] * 3, [0.0] * 3, r"'codebook\.l2\.steering_offsets_deg': expected none or one value"),
+        ([0.0] * 64, [], r"give both or neither"),
+        ([12.0] * 64, [0.0] * 64, r"expected a list of steering offsets in \[-10, 10\] deg"),
+        ("abc", [0.0] * 64, r"expected a list of numbers, got str"),
+    ],
+)
+def test_bad_beam_offsets_are_named(offsets, gains, match):
+    d = json.loads(json.dumps(MINIMAL))
+    d["codebook"] = {"l2": {"steering_offsets_deg": offsets, "gain_offsets_db": gains}}
+    with pytest.raises(ValueError, match=match):
+        site_from_dict(d, source="site.json")

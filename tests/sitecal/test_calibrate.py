@@ -91,6 +91,32 @@ def test_the_calibrated_site_holds_the_estimates(oracle_fit):
     assert site.camera.pose.heading_deg == pytest.approx(site.bs_heading_deg - cal.camera_yaw_deg)
 
 
+def test_the_codebooks_beam_errors_are_recovered(calib_dataset, oracle_fit):
+    """The per-beam steering offsets and gains, against the truth with the mean removed (a
+    common offset is the heading's): on 100 samples at 10 Hz the errors are halved."""
+    ds, cal = oracle_fit
+    truth = read_truth(calib_dataset)
+    offsets, gains = np.array(cal.beam_steering_offsets_deg), np.array(cal.beam_gain_offsets_db)
+    fitted = offsets != 0.0
+    assert cal.used["codebook_beams"] == fitted.sum() >= 40
+    want_offsets = truth.beam_steering_offset_deg - truth.beam_steering_offset_deg[fitted].mean()
+    want_gains = truth.beam_gain_db - truth.beam_gain_db[fitted].mean()
+
+    def rms(x):
+        return float(np.sqrt(np.mean(x[fitted] ** 2)))
+
+    assert rms(offsets - want_offsets) < 0.6 * rms(want_offsets)
+    assert rms(gains - want_gains) < 0.6 * rms(want_gains)
+    assert cal.codebook_residual_db < cal.codebook_model_residual_db
+    site = calibrated_site(ds.site, cal)
+    assert site.l2_steering_offsets_deg == cal.beam_steering_offsets_deg
+    # the calibrated site's beams are the model's steered by the estimates
+    moved = np.argmax(site.l2.patterns, axis=1) - np.argmax(ds.site.l2.patterns, axis=1)
+    assert np.any(moved != 0)
+    again = calibrated_site(site, cal)  # an increment on a calibrated site adds up
+    np.testing.assert_allclose(again.l2_gain_offsets_db, 2 * np.array(cal.beam_gain_offsets_db))
+
+
 def test_no_line_of_sight_is_one_clear_error(oracle_fit):
     ds, _ = oracle_fit
     rng = np.random.default_rng(0)
@@ -105,6 +131,7 @@ def test_the_command_writes_the_site_and_the_estimates(calib_dataset, oracle_fit
     assert main(["calibrate", str(calib_dataset), "--calibration", "100", "--out", str(out)]) == 0
     assert "heading offset" in capsys.readouterr().out
     site = load_site(out)
+    assert site.l2_steering_offsets_deg == pytest.approx(cal.beam_steering_offsets_deg)
     record = json.loads((tmp_path / "site.calibration.json").read_text())
     assert record["estimates"]["heading_offset_deg"] == pytest.approx(cal.heading_offset_deg)
     assert site.bs_heading_deg == pytest.approx(
