@@ -19,6 +19,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 #: (estimate field, truth field, unit scale, unit) of the printed rows.
 ROWS = (
     ("heading_offset_deg", "heading_offset_deg", 1.0, "deg"),
@@ -69,7 +71,28 @@ def main(argv=None) -> int:
                 f"| {perception} | {seconds:.1f} | {field.removesuffix('_deg').removesuffix('_s')}"
                 f" [{unit}] | {value:+.2f} | {real:+.2f} | {value - real:+.2f} |"
             )
+        # RMS over the fitted beams (those with a steering offset), the truth's mean removed (a
+        # common offset is the heading's, a common gain every sample's); a gain shrunk to the
+        # model's is 0
+        done = np.asarray(est["beam_steering_offsets_deg"]) != 0.0
+        for name, key, real, unit in (
+            ("beam steering", "beam_steering_offsets_deg", truth.beam_steering_offset_deg, "deg"),
+            ("beam gain", "beam_gain_offsets_db", truth.beam_gain_db, "dB"),
+        ):
+            value = np.asarray(est[key])
+            if not done.any() or real.size == 0:
+                print(f"| {perception} | {seconds:.1f} | {name} [{unit}] | no beam fitted | | |")
+                continue
+            want = real[done] - real[done].mean()
+            print(
+                f"| {perception} | {seconds:.1f} | {name} RMS [{unit}], {done.sum()} beams | "
+                f"{_rms(value[done]):.2f} | {_rms(want):.2f} | {_rms(value[done] - want):.2f} |"
+            )
     return 0
+
+
+def _rms(x) -> float:
+    return float(np.sqrt(np.mean(np.square(x))))
 
 
 if __name__ == "__main__":

@@ -109,6 +109,10 @@ class SiteCalibration:
     codebook_residual_db, codebook_model_residual_db : float
         RMS residual in dB of the line-of-sight samples' main-lobe powers with the fitted beams
         and with the site's own (the fit's uncertainty, and what it gained).
+    codebook_shrinkage : dict
+        The factors the fitted offsets and gains were shrunk by (``offsets``, ``gains``; 1: kept
+        whole, 0: the site's beams kept), and the RMS of the beams' standard errors
+        (``offset_sigma_deg``, ``gain_sigma_db``).
     """
 
     heading_offset_deg: float
@@ -125,6 +129,7 @@ class SiteCalibration:
     beam_gain_offsets_db: tuple = ()
     codebook_residual_db: float = float("nan")
     codebook_model_residual_db: float = float("nan")
+    codebook_shrinkage: dict = dataclasses.field(default_factory=dict)
 
     def to_dict(self) -> dict:
         """Plain JSON values (a NaN residual, of a fit without beams, as None)."""
@@ -331,7 +336,18 @@ def calibrate_site(
         beam_gain_offsets_db=tuple(float(v) for v in beams.gains_db),
         codebook_residual_db=beams.residual_db,
         codebook_model_residual_db=beams.model_residual_db,
+        codebook_shrinkage={
+            "offsets": beams.offset_shrinkage,
+            "gains": beams.gain_shrinkage,
+            "offset_sigma_deg": _rms_finite(beams.offset_sigmas_deg),
+            "gain_sigma_db": _rms_finite(beams.gain_sigmas_db),
+        },
     )
+
+
+def _rms_finite(x: NDArray) -> float | None:
+    v = np.asarray(x)[np.isfinite(x)]
+    return float(np.sqrt(np.mean(v**2))) if v.size else None
 
 
 def calibrated_site(site, calibration: SiteCalibration):

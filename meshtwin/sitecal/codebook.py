@@ -16,7 +16,11 @@ of the beams whose main lobe it lies in. A beam's offset is searched over a grid
 :data:`OFFSET_STEP_DEG` within :data:`MAX_FIT_OFFSET_DEG`.
 
 The offsets' mean is removed (a common offset is the heading's, which its own fit estimates),
-and so is the gains' mean (a common gain is every sample's constant). A beam with fewer than
+and so is the gains' mean (a common gain is every sample's constant). Each set is then shrunk
+towards the model by the empirical-Bayes factor 1 - mean(standard error^2) / mean(estimate^2)
+(James-Stein), from the fit's own standard errors: a few samples per beam give noisy estimates,
+and an estimate no more spread than its noise would move a beam as often away from the truth
+as towards it. No magnitude of the errors is assumed. A beam with fewer than
 :data:`MIN_BEAM_SAMPLES` samples in its main lobe, or with all of them on one side of its peak
 (where a shift and a gain look alike), keeps its model: offset 0, gain 0.
 """
@@ -79,9 +83,15 @@ class CodebookFit:
         all on one side of its peak, is not fitted).
     fitted : ndarray of bool, shape (num_beams,)
     residual_db : float
-        Root-mean-square residual of the fit over the main-lobe samples [dB] (the model's own
-        residual with every beam at its model: ``model_residual_db``).
+        Root-mean-square residual of the fit over the main-lobe samples [dB] before the
+        shrinkage (the model's own residual with every beam at its model:
+        ``model_residual_db``).
     model_residual_db : float
+    offset_sigmas_deg, gain_sigmas_db : ndarray, shape (num_beams,)
+        Standard errors of each fitted beam's offset [deg] and gain [dB] (NaN where not fitted).
+    offset_shrinkage, gain_shrinkage : float
+        The empirical-Bayes factors in [0, 1] the fitted offsets and gains were multiplied by
+        (:func:`_shrinkage`): 1 where their spread is far beyond their standard errors.
     """
 
     offsets_deg: NDArray
@@ -90,6 +100,10 @@ class CodebookFit:
     fitted: NDArray
     residual_db: float
     model_residual_db: float
+    offset_sigmas_deg: NDArray
+    gain_sigmas_db: NDArray
+    offset_shrinkage: float
+    gain_shrinkage: float
 
 
 def _gains_db(weights: NDArray, cone_deg: NDArray, spacing: float) -> NDArray:
@@ -193,8 +207,61 @@ def fit_codebook(
             cost = ((r - g[:, None]) ** 2).sum(axis=1)
             choice[k] = int(np.argmin(cost))
             gains[k] = float(g[choice[k]])
+    c = sample_constants(current())
+    var_offsets, var_gains = np.full(w.shape[0], np.nan), np.full(w.shape[0], np.nan)
+    for k in np.nonzero(fitted)[0]:
+        sel = lobe[k] & np.isfinite(c)
+        var_offsets[k], var_gains[k] = _variances(
+            y_db[sel, k] - c[sel], model[k][:, sel], choice[k], gains[k], OFFSET_STEP_DEG
+        )
     offsets = np.where(fitted, grid[choice], 0.0)
+    keep = {"offsets": 1.0, "gains": 1.0}
     if fitted.any():
         offsets = np.where(fitted, offsets - offsets[fitted].mean(), 0.0)
         gains = np.where(fitted, gains - gains[fitted].mean(), 0.0)
-    return CodebookFit(offsets, gains, count, fitted, rms(current()), model_rms)
+        keep["offsets"] = _shrinkage(offsets[fitted], var_offsets[fitted])
+        keep["gains"] = _shrinkage(gains[fitted], var_gains[fitted])
+    model_fit = rms(current())
+    return CodebookFit(
+        offsets * keep["offsets"],
+        gains * keep["gains"],
+        count,
+        fitted,
+        model_fit,
+        model_rms,
+        np.sqrt(var_offsets),
+        np.sqrt(var_gains),
+        keep["offsets"],
+        keep["gains"],
+    )
+
+
+def _variances(target, model_k, j: int, gain: float, step: float) -> tuple[float, float]:
+    """Variances of one beam's offset and gain estimates: least squares on the linearised model
+    (its slope in the offset at the chosen grid point ``j``, and a constant), residual variance
+    from the fit; NaN where they cannot be formed."""
+    lo, hi = max(j - 1, 0), min(j + 1, model_k.shape[0] - 1)
+    slope = (model_k[hi] - model_k[lo]) / ((hi - lo) * step)
+    design = np.stack([slope, np.ones_like(slope)], axis=1)
+    r = target - model_k[j] - gain
+    dof = r.size - 2
+    if dof <= 0 or not np.all(np.isfinite(design)):
+        return float("nan"), float("nan")
+    try:
+        cov = np.linalg.inv(design.T @ design) * float(r @ r) / dof
+    except np.linalg.LinAlgError:
+        return float("nan"), float("nan")
+    return float(cov[0, 0]), float(cov[1, 1])
+
+
+def _shrinkage(estimates: NDArray, variances: NDArray) -> float:
+    """The empirical-Bayes factor of zero-mean estimates with known sampling variances:
+    ``1 - mean(variance) / mean(estimate^2)``, clipped to [0, 1] (the estimates' spread beyond
+    their noise is the errors' own; an estimate as spread as its noise is shrunk to 0)."""
+    ok = np.isfinite(variances)
+    if not ok.any():
+        return 0.0
+    power = float(np.mean(estimates[ok] ** 2))
+    if power <= 0.0:
+        return 0.0
+    return float(np.clip(1.0 - float(np.mean(variances[ok])) / power, 0.0, 1.0))
