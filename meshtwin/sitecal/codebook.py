@@ -34,6 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from meshtwin.beams.array import steering_vector
+from meshtwin.beams.codebook import steered_weights
 
 __all__ = [
     "MAIN_LOBE_DB",
@@ -114,13 +115,6 @@ def _gains_db(weights: NDArray, cone_deg: NDArray, spacing: float) -> NDArray:
         return 10.0 * np.log10(np.abs(weights.conj() @ a.T) ** 2)
 
 
-def _ramps(steering_deg: NDArray, offsets_deg: NDArray, n_ant: int, spacing: float) -> NDArray:
-    """Phase ramps a(steer + offset) / a(steer), shape (num_beams, num_offsets, N)."""
-    a0 = steering_vector(steering_deg, n_ant, spacing)[:, None, :]
-    a1 = steering_vector(steering_deg[:, None] + offsets_deg[None, :], n_ant, spacing)
-    return np.exp(1j * (np.angle(a1) - np.angle(a0)))
-
-
 def fit_codebook(
     powers: ArrayLike,
     cone_azimuth_deg: ArrayLike,
@@ -161,10 +155,24 @@ def fit_codebook(
     ok = np.isfinite(theta)
     y_db, theta = y_db[ok], theta[ok]
     grid = np.arange(-MAX_FIT_OFFSET_DEG, MAX_FIT_OFFSET_DEG + OFFSET_STEP_DEG / 2, OFFSET_STEP_DEG)
-    ramps = _ramps(steer, grid, w.shape[1], spacing_wavelengths)  # (B, D, N)
-    model = np.stack(
-        [_gains_db(w[k] * ramps[k], theta, spacing_wavelengths) for k in range(w.shape[0])]
-    )  # (B, D, n)
+    n_ant, d = w.shape[1], spacing_wavelengths
+    model = np.stack(  # (B, D, n): beam k steered by each offset of the grid, towards each sample
+        [
+            _gains_db(
+                steered_weights(
+                    np.repeat(w[k][None], grid.size, 0),
+                    np.full(grid.size, steer[k]),
+                    grid,
+                    np.zeros(grid.size),
+                    n_ant,
+                    d,
+                ),
+                theta,
+                d,
+            )
+            for k in range(w.shape[0])
+        ]
+    )
     zero = int(np.argmin(np.abs(grid)))
     fine = np.arange(-90.0, 90.0 + PEAK_STEP_DEG / 2, PEAK_STEP_DEG)
     pattern = _gains_db(w, fine, spacing_wavelengths)  # (B, F): each model beam's array gain
