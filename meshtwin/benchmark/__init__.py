@@ -20,6 +20,7 @@ Stages and the objects between them::
 
 from meshtwin.benchmark import (
     fidelity_errors,  # noqa: F401 (registers the error-source rows)
+    position_rows,  # noqa: F401 (registers the position-trained rows)
     site_rows,  # noqa: F401 (registers the calibrated-site rows)
 )
 from meshtwin.benchmark.methods import (

@@ -152,12 +152,14 @@ PINNED = {
     "dt_mesh_calibrated": (0.15, 0.793333, 0.397436, 0.846154),
     "gps_los_track_calsite": (0.133333, 0.893333, 0.425641, 0.769231),
     "dt_mesh_calsite": (0.15, 0.793333, 0.397436, 0.846154),
+    "gps_knn": (0.125, 0.093333, 0.112821, 0.0),
 }
 
 
 def test_a_tiny_fixed_run_gives_the_pinned_values(tiny_run):
     _, results, lines = tiny_run
-    assert set(PINNED) == set(METHODS) - {"end_to_end"}
+    # the trained networks (torch) are checked for their training, not pinned
+    assert set(PINNED) == set(METHODS) - {"end_to_end", "gps_mlp"}
     got = {
         m: (
             *(results["dba"][m][k] for k in ("synth31", "synth32", "overall")),
@@ -187,6 +189,14 @@ def test_a_tiny_fixed_run_gives_the_pinned_values(tiny_run):
     # the end-to-end network trains on synth32's 11 train samples and synth31's 6 calibration
     # samples (synth32's 6 are among its train samples; before: counted twice, 23 in all)
     assert [line for line in lines if "end_to_end: seed 0: trained on 17 samples" in line]
+    # the position rows: one model per scenario on its own labelled samples (synth32's 11 train
+    # samples, synth31's 6 calibration samples), each seed of the MLP its own fit
+    for kind in ("gps_knn: synth32 seed 0", "gps_mlp: synth32 seed 1", "gps_mlp: synth31 seed 0"):
+        assert [line for line in lines if line.startswith(kind)], kind
+    assert [
+        line for line in lines if line.startswith("gps_knn: synth32") and "on 11 samples" in line
+    ]
+    assert 0.0 <= results["dba"]["gps_mlp"]["overall"] <= 1.0
 
 
 def test_the_report_tables_hold_the_results_numbers(tiny_run):
