@@ -22,7 +22,8 @@ _DESCRIPTION = """\
 Generate the four synthetic scenarios at reduced size (every 12th sample at
 320x180, cached between runs), build twins (one set per seed: each seed is a
 perception draw), run the demo's rows (the ceiling, GPS-LoS, GPS-LoS-track,
-end-to-end, DT point and DT-Adapt, DT-mesh, DT-mesh-hedged, DT-mesh-Adapt-beams;
+end-to-end, DT point and DT-Adapt, DT-mesh, DT-mesh-hedged, DT-mesh-Adapt-beams,
+the site-trained GPS-kNN and GPS-MLP;
 --all-methods for every registered one), print the paper's three tables and
 write report.md, results.json and figures into --out. About 8 minutes from
 nothing on a 2-core CPU (7.3 min measured). The full benchmark is compare/paper_tables.py.
