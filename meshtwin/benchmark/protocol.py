@@ -298,10 +298,11 @@ DEMO_STRIDE = 12
 
 #: The rows ``meshtwin demo`` runs: every kind of method once (the references, the end-to-end
 #: network, the paper's point twin and its M, the mesh twin, its hedged ranking and its
-#: beam-power M, the site-trained position models). Left to the full benchmark (``compare/paper_tables.py``): the ablations
-#: ``dt_mesh_frame`` (a second trace per twin) and ``dt_mesh_coherent``, the other two
-#: adaptations, and ``dt_mesh_calibrated`` (a differentiable-RT fit and a re-trace of every test
-#: twin per seed: more than half of the demo's time before).
+#: beam-power M, the site-trained position models). Left to the full benchmark
+#: (``compare/paper_tables.py``): the ablations ``dt_mesh_frame`` (a second trace per twin) and
+#: ``dt_mesh_coherent``, the other two adaptations, and ``dt_mesh_calibrated`` (a
+#: differentiable-RT fit and a re-trace of every test twin per seed: more than half of the
+#: demo's time before).
 DEMO_METHODS = (
     "ceiling",
     "gps_los",

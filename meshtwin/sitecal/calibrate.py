@@ -219,6 +219,27 @@ def _ue_car_azimuth(perception, ray_az: NDArray, expected_deg: float) -> float:
     return float(az[np.nanargmin(near)])
 
 
+def _image_estimates(ds, rows, array_az, perception, noise, seed):
+    """Per row, the image azimuth of the UE's car (NaN: not found, or no array azimuth to look
+    near), and the ground pitches of the images that show enough ground."""
+    from meshtwin.sample_twin import sample_perception
+
+    site = ds.site
+    ray_az = _ray_azimuths_deg(site)
+    img_az = np.full(len(rows), np.nan)
+    pitches = []
+    for k, r in enumerate(rows):
+        p = sample_perception(ds, r, perception, noise, seed)
+        if np.isfinite(array_az[k]):
+            img_az[k] = _ue_car_azimuth(p, ray_az, array_az[k])
+        try:
+            pitch, _ = fit_ground_pitch(_ground_points_bs(site, p), GROUND_MAX_RANGE_M)
+        except ValueError:
+            continue
+        pitches.append(pitch)
+    return img_az, pitches
+
+
 def calibrate_site(
     ds,
     rows: Sequence[int],
@@ -252,7 +273,6 @@ def calibrate_site(
     """
     from meshtwin.beams.codebook import pattern_at
     from meshtwin.beams.hardware import beam_widths_deg
-    from meshtwin.sample_twin import sample_perception
 
     rows = [int(r) for r in rows]
     if len(rows) < MIN_CALIBRATION_SAMPLES:
@@ -285,19 +305,7 @@ def calibrate_site(
         sine = np.sin(np.radians(beam_az)) / np.cos(np.radians(elevation))
         from_beams = np.degrees(np.arcsin(np.where(np.abs(sine) <= 1.0, sine, np.nan)))
     array_az = np.where(np.isfinite(from_beams), from_beams, gps_az + rate * lag + offset)
-    ray_az = _ray_azimuths_deg(site)
-    img_az = np.full(len(rows), np.nan)
-    pitches, pitch_sigmas = [], []
-    for k, r in enumerate(rows):
-        p = sample_perception(ds, r, perception, noise, seed)
-        if np.isfinite(array_az[k]):
-            img_az[k] = _ue_car_azimuth(p, ray_az, array_az[k])
-        try:
-            pitch, sigma = fit_ground_pitch(_ground_points_bs(site, p), GROUND_MAX_RANGE_M)
-        except ValueError:
-            continue
-        pitches.append(pitch)
-        pitch_sigmas.append(sigma)
+    img_az, pitches = _image_estimates(ds, rows, array_az, perception, noise, seed)
     seen = np.isfinite(img_az)
     if np.count_nonzero(seen) < MIN_FIT_SAMPLES:
         raise CalibrationInputError(

@@ -115,6 +115,23 @@ def _gains_db(weights: NDArray, cone_deg: NDArray, spacing: float) -> NDArray:
         return 10.0 * np.log10(np.abs(weights.conj() @ a.T) ** 2)
 
 
+def _steered_gains_db(w: NDArray, steer: NDArray, grid: NDArray, theta: NDArray, d: float):
+    """Array gains [dB] of each beam steered by each offset of the grid towards each sample's
+    cone azimuth: shape (num_beams, num_offsets, n)."""
+    out = []
+    for k in range(w.shape[0]):
+        wk = steered_weights(
+            np.repeat(w[k][None], grid.size, 0),
+            np.full(grid.size, steer[k]),
+            grid,
+            np.zeros(grid.size),
+            w.shape[1],
+            d,
+        )
+        out.append(_gains_db(wk, theta, d))
+    return np.stack(out)
+
+
 def fit_codebook(
     powers: ArrayLike,
     cone_azimuth_deg: ArrayLike,
@@ -155,24 +172,7 @@ def fit_codebook(
     ok = np.isfinite(theta)
     y_db, theta = y_db[ok], theta[ok]
     grid = np.arange(-MAX_FIT_OFFSET_DEG, MAX_FIT_OFFSET_DEG + OFFSET_STEP_DEG / 2, OFFSET_STEP_DEG)
-    n_ant, d = w.shape[1], spacing_wavelengths
-    model = np.stack(  # (B, D, n): beam k steered by each offset of the grid, towards each sample
-        [
-            _gains_db(
-                steered_weights(
-                    np.repeat(w[k][None], grid.size, 0),
-                    np.full(grid.size, steer[k]),
-                    grid,
-                    np.zeros(grid.size),
-                    n_ant,
-                    d,
-                ),
-                theta,
-                d,
-            )
-            for k in range(w.shape[0])
-        ]
-    )
+    model = _steered_gains_db(w, steer, grid, theta, spacing_wavelengths)  # (B, D, n)
     zero = int(np.argmin(np.abs(grid)))
     fine = np.arange(-90.0, 90.0 + PEAK_STEP_DEG / 2, PEAK_STEP_DEG)
     pattern = _gains_db(w, fine, spacing_wavelengths)  # (B, F): each model beam's array gain
