@@ -33,10 +33,12 @@ _DESCRIPTION = """\
 Estimate, from the first N samples of a dataset (their GPS fixes and the earlier fixes of
 their passes, their measured L2 beam powers and their images), what the nominal site file
 does not know: the installed BS heading's offset from the nominal one, the camera's yaw and
-pitch against the array, and how long a GPS fix lags its beam measurement. Writes a
-calibrated site file (give it to build, build-site, simulate or adapt with --site) and the
-estimates with their standard errors beside it (SITE.calibration.json). Uses the calibration
-samples only. Lens distortion is not estimated.
+pitch against the array, how long a GPS fix lags its beam measurement, and each L2 beam's
+steering offset and gain against the codebook model (from the line-of-sight samples, shrunk
+towards the model as far as their noise requires). Writes a calibrated site file (give it to
+build, build-site, simulate or adapt with --site) and the estimates with their standard errors
+beside it (SITE.calibration.json). Uses the calibration samples only. Lens distortion is not
+estimated (a site file's camera.lens_distortion, if given, is used as it is).
 """
 
 _EPILOG = """\
