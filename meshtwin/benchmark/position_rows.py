@@ -10,7 +10,8 @@ site's own labelled samples fits first.
 
 Each scenario has its own model, trained on its own labelled samples: a seen scenario's train
 split and its calibration samples; the unseen ``synth31``'s calibration samples only (its site
-data: no train split). The input is the UE's GPS track fit at the sample
+data: no train split); with ``BenchmarkConfig.site_samples`` = N, the first N of them in time
+order. The input is the UE's GPS track fit at the sample
 (``BenchmarkConfig.mesh_gps_track_fixes``, as ``gps_los_track``), in the BS frame.
 """
 
@@ -46,12 +47,13 @@ def ue_features(data, keys, track_fixes: int) -> NDArray:
     return features(np.array(pos).reshape(-1, 2), np.array(direction).reshape(-1, 2))
 
 
-def scenario_training_keys(data, name: str) -> list:
-    """A scenario's labelled samples: its train split, then its calibration samples not in it."""
+def scenario_training_keys(data, name: str, limit: int | None = None) -> list:
+    """A scenario's labelled samples in time order (dataset row order): its train split and its
+    calibration samples, each once; with ``limit``, the first ``limit`` of them."""
     s = next(s for s in data.scenarios if s.name == name)
-    keys = [(name, int(r)) for r in s.train]
-    taken = set(keys)
-    return keys + [k for k in data.cal_keys if k[0] == name and k not in taken]
+    rows = {int(r) for r in s.train} | {int(r) for n, r in data.cal_keys if n == name}
+    keys = [(name, r) for r in sorted(rows)]
+    return keys if limit is None else keys[: int(limit)]
 
 
 def _position_row(ctx: MethodContext, seed: int, kind: str) -> Prediction:
@@ -64,11 +66,11 @@ def _position_row(ctx: MethodContext, seed: int, kind: str) -> Prediction:
     l2 = np.zeros((len(keys), data.l2.num_beams), dtype=np.int64)
     l1 = np.zeros((len(keys), data.l1.num_beams), dtype=np.int64)
     for s in data.scenarios:
-        train = scenario_training_keys(data, s.name)
+        train = scenario_training_keys(data, s.name, ctx.cfg.site_samples)
         if not train:
             raise ValueError(
                 f"{kind}: scenario {s.name} has no labelled sample (no train split and no "
-                "calibration sample) to train on"
+                "calibration sample, or site_samples=0) to train on"
             )
         t0 = time.perf_counter()
         x = ue_features(data, train, fixes)

@@ -147,6 +147,10 @@ class BenchmarkConfig:
         Share of the unseen scenario's passes reserved for calibration (never tested on).
     calibration : int
         Calibration samples, half from the unseen scenario.
+    site_samples : int or None
+        Labelled samples per scenario that the site-trained rows (``gps_knn``, ``gps_mlp``)
+        train on: the first N of the scenario's train split and calibration samples, in time
+        order (``compare/data_efficiency.py``); None: all of them.
     seeds : int
         Repeats of the stochastic methods (seeds ``0 .. seeds - 1``); with the noisy perception
         also the perception's draws, so that every twin row is a mean and a standard deviation
@@ -221,6 +225,7 @@ class BenchmarkConfig:
     test_pass_share: float = 0.3
     unseen_calibration_pass_share: float = 0.2
     calibration: int = 100
+    site_samples: int | None = None
     seeds: int = 3
     split: str = "dev"
     perception: str = "noisy"

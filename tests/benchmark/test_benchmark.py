@@ -414,3 +414,32 @@ def test_the_fidelity_ladder_scores_the_benchmarks_test_split_alike(tiny_run, tm
     argv = [str(out / "data" / "synth31"), "--test-split", str(tmp_path / "other.json")]
     assert script.main([*argv, "--out", str(tmp_path / "x")]) == 2
     assert "has no scenario 'synth31'" in capsys.readouterr().err
+
+
+def test_data_efficiency_script(tiny_run, tmp_path, capsys):
+    """The curve on the tiny run's data: each site-trained row at each N, trained on exactly N
+    labelled samples of each seen scenario (all of them for 'all'), beside the run's twin rows
+    at their own N; a folder without results.json is one line."""
+    out, results, _ = tiny_run
+    script = _script("data_efficiency")
+    assert script.main([str(out), "--n", "3", "all", "--out", str(tmp_path / "de")]) == 0
+    record = json.loads((tmp_path / "de" / "data_efficiency.json").read_text())
+    assert [(r["method"], r["n"]) for r in record["learned"]] == [
+        ("gps_knn", 3),
+        ("gps_mlp", 3),
+        ("gps_knn", None),
+        ("gps_mlp", None),
+    ]
+    assert record["learned"][0]["samples"] == {"synth32": 3}
+    assert record["learned"][2]["samples"] == {"synth32": 11}  # its train split, calibration in it
+    # at 'all' the curve's kNN is the run's own gps_knn row
+    assert record["learned"][2]["dba"]["synth32"] == pytest.approx(
+        results["dba"]["gps_knn"]["synth32"]
+    )
+    twins = {t["method"]: t for t in record["twins"]}
+    assert twins["dt_mesh"]["samples"] == {"synth32": 0}
+    assert twins["dt_mesh"]["dba_seen"] == pytest.approx(results["dba"]["dt_mesh"]["synth32"])
+    assert (tmp_path / "de" / "data_efficiency.png").stat().st_size > 0
+    assert "crossover" in capsys.readouterr().out
+    assert script.main([str(tmp_path), "--out", str(tmp_path / "x")]) == 2
+    assert "no results.json" in capsys.readouterr().err
