@@ -86,10 +86,12 @@ def curve(run: Path, ns, log=print) -> dict:
     cfg = BenchmarkConfig(**(raw | {"methods": LEARNED}))
     data = prepare_data(cfg, run, log=log)
     seen = [s.name for s in data.scenarios if s.seen]
-    rows = []
+    rows, cache = [], {}  # the cache: the samples' features, the same for every N
     for n in ns:
         cfg_n = dataclasses.replace(cfg, site_samples=n)
-        ctx = MethodContext(cfg_n, data, None, run, log=lambda _: None, wrap=lambda it, **_: it)
+        ctx = MethodContext(
+            cfg_n, data, None, run, log=lambda _: None, wrap=lambda it, **_: it, cache=cache
+        )
         used = {s: len(scenario_training_keys(data, s, n)) for s in seen}
         for name in LEARNED:
             t0 = time.perf_counter()

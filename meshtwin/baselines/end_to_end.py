@@ -50,6 +50,7 @@ from meshtwin.baselines._e2e_checks import (
     _check_image_size,
     _check_images,
 )
+from meshtwin.baselines._threads import TorchThreads
 from meshtwin.beams.array import angle_grid_deg
 from meshtwin.constants import IMAGENET_MEAN, IMAGENET_STD, NUM_ANGLE_BINS
 
@@ -238,20 +239,6 @@ def prepare_images(
     return out
 
 
-class _Threads:
-    """Set torch's CPU thread count for a block, then restore it."""
-
-    def __init__(self, torch, n: int):
-        self.torch, self.n = torch, n
-
-    def __enter__(self):
-        self.old = self.torch.get_num_threads()
-        self.torch.set_num_threads(self.n)
-
-    def __exit__(self, *exc):
-        self.torch.set_num_threads(self.old)
-
-
 # --------------------------------------------------------------------------------------------
 # model
 # --------------------------------------------------------------------------------------------
@@ -310,7 +297,7 @@ class E2EModel:
         out = np.full((x.shape[0], NUM_ANGLE_BINS), np.nan)
         ok = np.flatnonzero(np.isfinite(az))
         self.module.eval()
-        with _Threads(torch, self.config.num_threads), torch.inference_mode():
+        with TorchThreads(torch, self.config.num_threads), torch.inference_mode():
             for s in range(0, ok.size, batch_size):
                 idx = ok[s : s + batch_size]
                 y = self.module(
@@ -438,7 +425,7 @@ def train_end_to_end(
     rng = np.random.default_rng(config.seed)
     loss_curve: list[float] = []
     steps = 0
-    with _Threads(torch, config.num_threads), torch.random.fork_rng(devices=[]):
+    with TorchThreads(torch, config.num_threads), torch.random.fork_rng(devices=[]):
         torch.manual_seed(config.seed)
         net = _new_network(config)
         net.train()

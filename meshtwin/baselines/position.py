@@ -22,6 +22,8 @@ import dataclasses
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from meshtwin.baselines._threads import TorchThreads
+
 __all__ = [
     "CV_FOLDS",
     "FLOOR_DB",
@@ -61,6 +63,11 @@ MLP_CONFIGS = ((32, 1e-4), (32, 1e-2), (128, 1e-4), (128, 1e-2))
 MLP_MAX_EPOCHS = 600
 MLP_LEARNING_RATE = 1e-2
 MLP_PATIENCE = 40
+
+#: torch threads of the MLP's training and prediction, set for them only
+#: (:class:`~meshtwin.baselines._threads.TorchThreads`): the net is too small to gain from more,
+#: and one thread sums in the same order on every machine.
+MLP_THREADS = 1
 
 
 def relative_db(powers: ArrayLike) -> NDArray:
@@ -209,7 +216,7 @@ class MlpModel:
         import torch
 
         z = (np.asarray(x, dtype=np.float64) - self.mean) / self.scale
-        with torch.no_grad():
+        with TorchThreads(torch, MLP_THREADS), torch.no_grad():
             return self.net(torch.as_tensor(z, dtype=torch.float32)).numpy().astype(np.float64)
 
 
@@ -265,21 +272,23 @@ def fit_mlp(x: ArrayLike, powers: ArrayLike, passes: ArrayLike, seed: int = 0) -
     z = (x - mean) / scale
     folds = pass_folds(passes)
     cv, epochs = {}, {}
-    torch.set_num_threads(1)
-    for hidden, decay in MLP_CONFIGS:
-        scores, best_epochs = [], []
-        for tr, va in folds:
-            net, ep = _train_mlp(z[tr], y[tr], hidden, decay, seed, MLP_MAX_EPOCHS, (z[va], y[va]))
-            with torch.no_grad():
-                pred = net(torch.as_tensor(z[va], dtype=torch.float32)).numpy()
-            scores.append(_dba(pred, y[va]))
-            best_epochs.append(ep)
-        if folds:
-            cv[(hidden, decay)] = float(np.mean(scores))
-            epochs[(hidden, decay)] = round(float(np.mean(best_epochs)))
-    best = max(cv, key=cv.get) if cv else MLP_CONFIGS[0]
-    n_epochs = epochs.get(best, MLP_PATIENCE)  # a single sample: a few steps
-    net, _ = _train_mlp(z, y, best[0], best[1], seed, n_epochs)
-    net.eval()
+    with TorchThreads(torch, MLP_THREADS):
+        for hidden, decay in MLP_CONFIGS:
+            scores, best_epochs = [], []
+            for tr, va in folds:
+                net, ep = _train_mlp(
+                    z[tr], y[tr], hidden, decay, seed, MLP_MAX_EPOCHS, (z[va], y[va])
+                )
+                with torch.no_grad():
+                    pred = net(torch.as_tensor(z[va], dtype=torch.float32)).numpy()
+                scores.append(_dba(pred, y[va]))
+                best_epochs.append(ep)
+            if folds:
+                cv[(hidden, decay)] = float(np.mean(scores))
+                epochs[(hidden, decay)] = round(float(np.mean(best_epochs)))
+        best = max(cv, key=cv.get) if cv else MLP_CONFIGS[0]
+        n_epochs = epochs.get(best, MLP_PATIENCE)  # a single sample: a few steps
+        net, _ = _train_mlp(z, y, best[0], best[1], seed, n_epochs)
+        net.eval()
     cv_record = {f"hidden={h} decay={d:g}": v for (h, d), v in cv.items()}
     return MlpModel(net, mean, scale, (best[0], best[1], n_epochs), cv_record)

@@ -44,6 +44,7 @@ from meshtwin.constants import (
 
 __all__ = [
     "Codebook",
+    "array_factor",
     "array_patterns",
     "l1_codebook",
     "l1_refinement",
@@ -187,10 +188,34 @@ def array_patterns(
     >>> b.shape, round(float(b.max()), 3), float(angle_grid_deg()[b.argmax()])
     ((1, 180), 16.0, 0.0)
     """
-    w = np.atleast_2d(np.asarray(weights, dtype=np.complex128))
     grid = angle_grid_deg()
-    a = steering_vector(grid, w.shape[1], spacing_wavelengths)  # (180, N)
-    return np.abs(w.conj() @ a.T) ** 2 * element_gain(grid, element_pattern)[None, :]
+    factor = array_factor(weights, grid, spacing_wavelengths)
+    return factor * element_gain(grid, element_pattern)[None, :]
+
+
+def array_factor(
+    weights: ArrayLike,
+    azimuth_deg: ArrayLike,
+    spacing_wavelengths: float = ELEMENT_SPACING_WAVELENGTHS,
+) -> NDArray:
+    """Array power gains |w^H a(alpha)|^2 of weight vectors towards azimuths (no element gain;
+    for a wave from below the array, pass its cone azimuth).
+
+    Parameters
+    ----------
+    weights : array_like, shape (num_beams, num_antennas), complex
+    azimuth_deg : array_like, shape (n,)
+        [deg].
+    spacing_wavelengths : float
+
+    Returns
+    -------
+    ndarray, shape (num_beams, n)
+        Linear, dimensionless.
+    """
+    w = np.atleast_2d(np.asarray(weights, dtype=np.complex128))
+    a = steering_vector(np.asarray(azimuth_deg, dtype=np.float64), w.shape[1], spacing_wavelengths)
+    return np.abs(w.conj() @ a.T) ** 2
 
 
 def l2_codebook(

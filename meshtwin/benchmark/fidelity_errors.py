@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 from numpy.typing import NDArray
 
 from meshtwin.benchmark.fidelity import (
@@ -158,8 +159,6 @@ for _name, _fn in [
 
 @register_row("gps_los_track+true_site", after="gps_los_track")
 def _gps_los_track_true_site(ctx, rows: NDArray) -> NDArray:
-    import numpy as np
-
     from meshtwin.ue_track import track_for_row
 
     sub, l2 = _corrected(ctx, ("heading", "lag", "codebook"))

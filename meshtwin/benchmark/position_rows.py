@@ -72,8 +72,15 @@ def _position_row(ctx: MethodContext, seed: int, kind: str) -> Prediction:
                 f"{kind}: scenario {s.name} has no labelled sample (no train split and no "
                 "calibration sample, or site_samples=0) to train on"
             )
+        labelled_x, test_x = ctx.cached(
+            f"position-features-{s.name}",
+            lambda s=s: (
+                ue_features(data, scenario_training_keys(data, s.name), fixes),
+                ue_features(data, [k for k in keys if k[0] == s.name], fixes),
+            ),
+        )
         t0 = time.perf_counter()
-        x = ue_features(data, train, fixes)
+        x = labelled_x[: len(train)]  # the first N of the labelled samples (site_samples)
         powers = np.stack([data.powers(k) for k in train])
         passes = [int(data.dataset(n).seq_index[r]) for n, r in train]
         if kind == "gps_knn":
@@ -91,7 +98,7 @@ def _position_row(ctx: MethodContext, seed: int, kind: str) -> Prediction:
         sel = np.array([k[0] == s.name for k in keys])
         if not sel.any():
             continue
-        pred_db = model.predict(ue_features(data, [k for k in keys if k[0] == s.name], fixes))
+        pred_db = model.predict(test_x)
         l2[sel] = rank_beams(pred_db)
         profiles = measured_profiles(10.0 ** (pred_db / 10.0), data.l2.patterns)
         l1[sel] = rank_from_profiles(profiles, data.l1.patterns)

@@ -33,8 +33,7 @@ import warnings
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from meshtwin.beams.array import steering_vector
-from meshtwin.beams.codebook import steered_weights
+from meshtwin.beams.codebook import array_factor, steered_weights
 
 __all__ = [
     "MAIN_LOBE_DB",
@@ -108,11 +107,10 @@ class CodebookFit:
 
 
 def _gains_db(weights: NDArray, cone_deg: NDArray, spacing: float) -> NDArray:
-    """Array gains 10 log10 |w^H a(theta)|^2 [dB] of weights (..., N) towards (n,) cone
-    azimuths: shape (..., n)."""
-    a = steering_vector(cone_deg, weights.shape[-1], spacing)  # (n, N)
+    """Array gains 10 log10 |w^H a(theta)|^2 [dB] of weights (m, N) towards (n,) cone
+    azimuths (:func:`meshtwin.beams.codebook.array_factor`): shape (m, n)."""
     with np.errstate(divide="ignore"):
-        return 10.0 * np.log10(np.abs(weights.conj() @ a.T) ** 2)
+        return 10.0 * np.log10(array_factor(weights, cone_deg, spacing))
 
 
 def _steered_gains_db(w: NDArray, steer: NDArray, grid: NDArray, theta: NDArray, d: float):

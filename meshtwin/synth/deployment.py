@@ -250,14 +250,7 @@ def installed_weights(
     w = np.asarray(weights, dtype=np.complex128)
     if truth.beam_steering_offset_deg.size == 0:
         return w
-    if truth.beam_steering_offset_deg.shape != np.shape(steering_deg) or w.shape[0] != np.size(
-        steering_deg
-    ):
-        raise ValueError(
-            f"installed_weights: {truth.beam_steering_offset_deg.size} beam offsets for a "
-            f"codebook of {w.shape[0]} beams"
-        )
-    return steered_weights(
+    return steered_weights(  # which checks the offsets and gains against the codebook's beams
         w,
         steering_deg,
         truth.beam_steering_offset_deg,
