@@ -99,7 +99,8 @@ def twin_for_sample(
     recall_frames: int = 0,
     gps_track_fixes: int = 1,
 ):
-    """Build the twin of one dataset row (synthetic data: oracle or noisy perception).
+    """Build the twin of one dataset row (synthetic data: oracle or noisy perception): the
+    :class:`meshtwin.recipe.TwinRecipe` of these arguments.
 
     Warnings of the build (UE not seen, skipped meshes) are recorded in ``twin.info`` only.
 
@@ -134,53 +135,17 @@ def twin_for_sample(
     -------
     DigitalTwin
     """
-    import warnings
+    from meshtwin.recipe import TwinRecipe
 
-    from meshtwin.reconstruct.build import build_twin
-    from meshtwin.twin import TwinWarning
-
-    site = ds.site
-    per = perceived
-    if per is None:
-        per = sample_perception(ds, row, perception, noise, seed)
-    recall_notes = None
-    if recall_frames:
-        from meshtwin.sitetwin.recall import recall_for_row
-
-        def earlier(r):
-            return sample_perception(ds, r, perception, noise, seed)
-
-        per, recall_notes = recall_for_row(ds.index, row, per, recall_frames, earlier)
-    track_info = None
-    if ue_fix_latlon_deg is not None:
-        track = np.asarray(ue_fix_latlon_deg, dtype=np.float64).reshape(1, 2)
-    else:
-        from meshtwin.ue_track import track_for_row
-
-        _, track, track_info = track_for_row(ds, row, gps_track_fixes)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", TwinWarning)
-        twin = build_twin(
-            per,
-            site,
-            track[-1],
-            meshing=meshing,
-            ue_track_latlon_deg=track,
-            source={
-                "dataset": str(ds.root),
-                "index": int(ds.index[row]),
-                "perception": perception,
-                "site": site.to_dict(),
-            },
-        )
-    if recall_notes is not None:
-        twin.info["recall"] = {"frames": int(recall_frames), "recalled": recall_notes}
-    if track_info is not None and gps_track_fixes > 1:
-        twin.info["gps_track"] = track_info
-        note = track_warning(track_info)
-        if note:
-            twin.info.setdefault("warnings", []).append(note)
-    return twin
+    recipe = TwinRecipe(
+        perception=perception,
+        noise=noise,
+        seed=seed,
+        meshing=meshing,
+        recall_frames=recall_frames,
+        gps_track_fixes=gps_track_fixes,
+    )
+    return recipe.twin(ds, row, perceived=perceived, ue_fix_latlon_deg=ue_fix_latlon_deg)
 
 
 def sample_perception(
@@ -189,10 +154,8 @@ def sample_perception(
     """The oracle or noisy perception of one synthetic dataset row (from its sidecars); the
     ``noisy`` backend is seeded with :func:`frame_seed` of the run seed ``seed`` and the row's
     sample index."""
-    site = ds.site
-    shape = (site.camera.intrinsics.height_px, site.camera.intrinsics.width_px)
+    from meshtwin.recipe import TwinRecipe
+
     if perception not in ("oracle", "noisy"):
         raise BuildError(f"perception {perception!r} needs images and models; use oracle or noisy")
-    return _sidecar_perception(
-        ds, row, perception, noise, frame_seed(seed, int(ds.index[row])), shape
-    )
+    return TwinRecipe(perception=perception, noise=noise, seed=seed).perceive(ds, row)

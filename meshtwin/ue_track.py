@@ -29,6 +29,7 @@ from meshtwin.constants import (
 
 __all__ = [
     "TrackFit",
+    "fit_pass_track",
     "fit_track",
     "pass_fixes",
     "time_stamp_s",
@@ -308,19 +309,59 @@ def track_for_row(ds, row: int, num_fixes: int) -> tuple[NDArray, NDArray, dict]
         the newest fix to the fitted position), ``heading_known`` and ``rejected`` (the sample
         indices of the fixes rejected as outliers, :func:`fit_track`).
     """
+    own = np.asarray(ds.ue_latlon_deg[row], dtype=np.float64).reshape(-1, 2)
+    if int(num_fixes) == 1:
+        return fit_pass_track(ds.site, own, own[-1:], [""], [0], 1)
+    rows, newest, _, _ = pass_fixes(ds, row, num_fixes)
+    stamps = [ds.time_stamp[r] for r in rows]
+    return fit_pass_track(ds.site, own, newest, stamps, ds.index[rows], num_fixes)
+
+
+def fit_pass_track(
+    site,
+    own_latlon_deg: ArrayLike,
+    newest_latlon_deg: ArrayLike,
+    time_stamps: list[str],
+    sample_index: ArrayLike,
+    num_fixes: int,
+) -> tuple[NDArray, NDArray, dict]:
+    """:func:`track_for_row` from the fixes themselves: what a streaming predictor, which keeps
+    its pass's latest frames instead of a dataset, fits the UE through (the same answer).
+
+    Parameters
+    ----------
+    site : meshtwin.data.site.Site
+        BS position, ``ue_gps_sigma_m`` and ``ue_gps_lag_s``.
+    own_latlon_deg : array_like, shape (k, 2)
+        The frame's own fixes (latitude, longitude) [deg], oldest first.
+    newest_latlon_deg : array_like, shape (n, 2)
+        The newest fix of each of the pass's latest frames up to this one
+        (:func:`pass_fixes`), in sample-index order, this frame's last.
+    time_stamps : list of str, length n
+        Their ``time_stamp`` fields (:func:`track_times`).
+    sample_index : array_like of int, shape (n,)
+        Their sample indices.
+    num_fixes : int
+        As :func:`track_for_row` (1: ``own_latlon_deg`` unchanged).
+
+    Returns
+    -------
+    As :func:`track_for_row`.
+    """
     from meshtwin.gps import enu_to_latlon, latlon_to_enu
 
-    own = np.asarray(ds.ue_latlon_deg[row], dtype=np.float64).reshape(-1, 2)
+    own = np.asarray(own_latlon_deg, dtype=np.float64).reshape(-1, 2)
     if int(num_fixes) == 1:
         info = {"fixes": 1, "times": None, "shift_m": 0.0, "heading_known": None, "rejected": []}
         return own[-1], own, info
-    site = ds.site
     ref = site.bs_latlon_deg
-    rows, newest, times, kind = pass_fixes(ds, row, num_fixes)
+    newest = np.asarray(newest_latlon_deg, dtype=np.float64).reshape(-1, 2)
+    index = np.asarray(sample_index).reshape(-1)
+    times, kind = track_times(list(time_stamps), index)
     xy = latlon_to_enu(newest[:, 0], newest[:, 1], *ref)[:, :2]
     fit = fit_track(xy, times, site.ue_gps_sigma_m)
     info = {"fixes": fit.num_fixes, "times": kind, "shift_m": 0.0, "heading_known": False}
-    info["rejected"] = [int(ds.index[rows[k]]) for k in fit.rejected]
+    info["rejected"] = [int(index[k]) for k in fit.rejected]
     if fit.velocity is None and not fit.rejected:  # too few fixes: the row's own fix, exactly
         return newest[-1], newest[-1:], info
     if fit.velocity is None:  # outliers left too few fixes: the robust line's position

@@ -17,9 +17,9 @@ from PIL import Image, UnidentifiedImageError
 from meshtwin.data.site import Site, load_site
 from meshtwin.perception.base import PerceptionError, PerceptionResult
 from meshtwin.perception.undistort import undistort_image
+from meshtwin.recipe import TwinRecipe
 from meshtwin.sample_twin import (
     BuildError,
-    _sidecar_perception,
     frame_seed,
     sample_perception,
     track_warning,
@@ -370,43 +370,39 @@ def _perceive_sample(
     check_ue_fix(
         np.asarray(sample.ue_latlon_deg).reshape(-1, 2)[-1], ds.site, f"{dataset}: index {index}"
     )
-    rgb = read_image(sample.image_path, ds.site)
+    read_image(sample.image_path, ds.site)  # the image must be the site camera's
     t1 = time.perf_counter()
     backend = perception or "oracle"
-    shape = rgb.shape[:2]
     noise, seed, recall_frames, gps_track_fixes = draw
     model = None if backend in ("oracle", "noisy") else _onnx_perception(models, ds.site)
-
-    def perceive_row(r: int, row_seed: int) -> PerceptionResult:
-        if model is not None:
-            return model.run(read_image(ds[r].image_path, ds.site))
-        return _sidecar_perception(ds, r, backend, noise, row_seed, shape)
-
-    result = perceive_row(row, frame_seed(seed, int(ds.index[row])))
-    t2 = time.perf_counter()
+    recipe = TwinRecipe(
+        perception=backend,
+        noise=noise,
+        seed=seed,
+        recall_frames=recall_frames,
+        gps_track_fixes=gps_track_fixes,
+    )
+    prepared = recipe.prepare(ds, row, model=model)
     source = {
         "dataset": str(Path(dataset).resolve()),
         "index": int(index),
-        "perception": backend if backend != "noisy" else f"noisy:{noise}",
+        "perception": recipe.label,
         "site": ds.site.to_dict(),
     }
-    timings = {"load": t1 - t0, "perception": t2 - t1}
+    timings = {"load": t1 - t0, "perception": prepared.timings_s["perception"]}
     if recall_frames:
-        from meshtwin.sitetwin.recall import recall_for_row
-
-        # each earlier frame its own draw: the one it has in this run (:func:`frame_seed`)
-        def earlier(r: int) -> PerceptionResult:
-            return perceive_row(r, frame_seed(seed, int(ds.index[r])))
-
-        result, notes = recall_for_row(ds.index, row, result, recall_frames, earlier)
-        source["recall"] = {"frames": int(recall_frames), "recalled": notes}
-        timings["recall"] = time.perf_counter() - t2
-    from meshtwin.ue_track import track_for_row
-
-    _, track, track_info = track_for_row(ds, row, gps_track_fixes)
-    if gps_track_fixes > 1:
-        source["gps_track"] = track_info
-    return BuildInputs(result, ds.site, track[-1], source, timings, track)
+        source["recall"] = {"frames": int(recall_frames), "recalled": prepared.recall_notes}
+        timings["recall"] = prepared.timings_s["recall"]
+    if prepared.track_info is not None:
+        source["gps_track"] = prepared.track_info
+    return BuildInputs(
+        prepared.perception,
+        ds.site,
+        prepared.ue_latlon_deg,
+        source,
+        timings,
+        prepared.ue_track_latlon_deg,
+    )
 
 
 def build_and_save(

@@ -95,15 +95,18 @@ def test_wideband_samples_do_not_depend_on_the_blas_threads(cluster, tmp_path):
 def test_the_twin_tasks_give_the_in_process_results(cluster, tiny_ds):
     from meshtwin.benchmark.twins import TwinTaskSettings, twin_task
     from meshtwin.propagation.sionna_mesh import MeshSimConfig
+    from meshtwin.recipe import TwinRecipe
     from meshtwin.reconstruct.meshing import MeshingConfig
 
-    settings = TwinTaskSettings(
+    recipe = TwinRecipe(
         perception="noisy",
         noise="mild",
         meshing=MeshingConfig(completion="amodal", ue_body=True),
-        completed=True,
         recall_frames=2,
         gps_track_fixes=20,
+    )
+    settings = TwinTaskSettings(
+        recipe=recipe,
         use_mesh=True,
         frame=True,
         sim_cfg=MeshSimConfig.of(max_depth=1, samples_per_src=5000),

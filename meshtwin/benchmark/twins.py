@@ -172,13 +172,9 @@ def mesh_ranks(twin, l2, l1, sim_cfg, point_profile, flags: dict, alternatives: 
 
 def meshing_config(cfg: BenchmarkConfig):
     """The meshing of the twins of the DT rows (completion steps of the run)."""
-    from meshtwin.reconstruct.meshing import MeshingConfig
+    from meshtwin.recipe import TwinRecipe
 
-    return MeshingConfig(
-        completion=cfg.mesh_completion,
-        ue_body=cfg.mesh_ue_body,
-        ue_from_image=cfg.mesh_ue_from_image,
-    )
+    return TwinRecipe.of_benchmark(cfg).meshing
 
 
 @dataclasses.dataclass(frozen=True)
@@ -187,34 +183,19 @@ class TwinTaskSettings:
 
     Attributes
     ----------
-    perception, noise : str
-        Perception backend and noise preset.
-    meshing : MeshingConfig
-        Meshing of the completed twin.
-    completed : bool
-        Build a second, completed twin for the mesh rows (else the per-frame twin serves both).
-    recall_frames : int
-        Earlier frames the completed twin recalls missed static objects from (0: none).
-    gps_track_fixes : int
-        GPS fixes of the pass the completed twin fits its UE position through (1: its own).
+    recipe : meshtwin.recipe.TwinRecipe
+        The mesh rows' twin (:meth:`TwinRecipe.of_benchmark`: perception, its run seed, meshing,
+        recall, track fit); its :meth:`~TwinRecipe.per_frame` twin serves the point mode and,
+        without completion, the mesh rows too.
     use_mesh, frame : bool
         Run the mesh mode; also simulate the per-frame twin in mesh mode (``dt_mesh_frame``).
     sim_cfg : MeshSimConfig or None
-    seed : int
-        The run seed of the perception (each frame's draw:
-        :func:`meshtwin.sample_twin.frame_seed`).
     """
 
-    perception: str
-    noise: str
-    meshing: object
-    completed: bool
-    recall_frames: int
-    gps_track_fixes: int
+    recipe: object
     use_mesh: bool
     frame: bool
     sim_cfg: object
-    seed: int = 0
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -240,24 +221,18 @@ def twin_task(row: int, ds, settings: TwinTaskSettings) -> TwinTaskResult:
     on a cluster worker by :func:`simulate_twins` (or in this process). The beam powers are
     formed with the codebooks of the row's site (``ds.site``: a calibrated site's own beams)."""
     from meshtwin.propagation.point_reflector import simulate_point
-    from meshtwin.sample_twin import sample_perception, twin_for_sample
 
     st = settings
     flags = {"ue_inside_mesh": 0, "no_paths": 0}
     seconds = {"twin": 0.0, "point": 0.0, "mesh": 0.0, "mesh_frame": 0.0}
     ta = time.perf_counter()
-    args = (ds, int(row), st.perception, st.noise, int(st.seed))
-    per = sample_perception(*args)
-    frame_twin = twin_for_sample(*args, perceived=per)
+    row = int(row)
+    recipe = st.recipe
+    per = recipe.perceive(ds, row)
+    frame_twin = recipe.per_frame().twin(ds, row, perceived=per)
     twin = frame_twin
-    if st.completed and st.use_mesh:
-        twin = twin_for_sample(
-            *args,
-            meshing=st.meshing,
-            perceived=per,
-            recall_frames=st.recall_frames,
-            gps_track_fixes=st.gps_track_fixes,
-        )
+    if recipe.completed and st.use_mesh:
+        twin = recipe.twin(ds, row, perceived=per)
     tb = time.perf_counter()
     l2, l1 = ds.site.l2, ds.site.l1
     point = simulate_point(frame_twin, l2.patterns, l1.patterns).profile
@@ -316,26 +291,14 @@ def simulate_twins(
         noisy backend).
     """
     from meshtwin.parallel import run_tasks
+    from meshtwin.recipe import TwinRecipe
 
-    meshing = meshing_config(cfg)
-    completed = (
-        meshing.completion != "visible"
-        or meshing.ue_body
-        or meshing.ue_from_image
-        or cfg.mesh_recall_frames > 0
-        or cfg.mesh_gps_track_fixes > 1
-    )
+    recipe = TwinRecipe.of_benchmark(cfg, seed)
     settings = TwinTaskSettings(
-        perception=cfg.perception,
-        noise=cfg.noise,
-        meshing=meshing,
-        completed=completed,
-        recall_frames=int(cfg.mesh_recall_frames),
-        gps_track_fixes=int(cfg.mesh_gps_track_fixes),
+        recipe=recipe,
         use_mesh=use_mesh,
         frame=frame,
         sim_cfg=mesh_sim_config(cfg) if use_mesh else None,
-        seed=int(seed),
     )
     twins, point, mesh, rank2, rank1 = {}, {}, {}, {}, {}
     frame2, frame1 = {}, {}
@@ -370,7 +333,11 @@ def simulate_twins(
                 frame2[key], frame1[key] = res.frame_l2_rank, res.frame_l1_rank
     log(
         f"twins: seed {seed}: {len(twins)} twins built and simulated"
-        + (f" (completion {meshing.completion}, UE body {meshing.ue_body})" if completed else "")
+        + (
+            f" (completion {recipe.meshing.completion}, UE body {recipe.meshing.ue_body})"
+            if recipe.completed
+            else ""
+        )
         + (f" (fallbacks: {flags})" if any(flags.values()) else "")
     )
     return TwinPredictions(

@@ -2,6 +2,7 @@
 
 Each command module (:mod:`~meshtwin.cli.selfcheck`, :mod:`~meshtwin.cli.synth`,
 :mod:`~meshtwin.cli.build`, :mod:`~meshtwin.cli.build_site`, :mod:`~meshtwin.cli.simulate`,
+:mod:`~meshtwin.cli.predict`,
 :mod:`~meshtwin.cli.view`, :mod:`~meshtwin.cli.adapt`, :mod:`~meshtwin.cli.demo`) has
 ``add_parser(subparsers)``, which declares the command and its options, and
 ``run(args) -> int``, which converts the parsed arguments into typed values, calls the library
@@ -22,6 +23,7 @@ from meshtwin.cli import (
     build_site,
     calibrate,
     demo,
+    predict,
     selfcheck,
     simulate,
     synth,
@@ -38,7 +40,7 @@ from meshtwin.cli._common import (
 __all__ = ["COMMANDS", "build_parser", "main"]
 
 #: The command modules, in the order ``meshtwin --help`` lists them.
-COMMANDS = (selfcheck, synth, build, build_site, simulate, view, calibrate, adapt, demo)
+COMMANDS = (selfcheck, synth, build, build_site, simulate, predict, view, calibrate, adapt, demo)
 
 _DESCRIPTION = """\
 meshtwin builds a radio digital twin of a mmWave base station's surroundings from one camera
@@ -52,6 +54,7 @@ a typical session:
   meshtwin build data/synth31 --index 12 --out runs/twin
   meshtwin build-site data/synth31 --before 12 --out runs/site
   meshtwin simulate runs/twin --mode mesh --out runs/sim
+  meshtwin predict data/synth31 --site-twin runs/site --out runs/pred.jsonl
   meshtwin view runs/twin --sim runs/sim --out runs/view
   meshtwin adapt data/synth31 --calibration 30 --out runs/adapt
 
