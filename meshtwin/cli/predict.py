@@ -183,7 +183,8 @@ def _resume_point(out: Path, settings: dict, force: bool) -> int | None:
     if force or not out.exists():
         for path in (out, meta):
             path.unlink(missing_ok=True)
-        atomic_write(meta, json.dumps(settings, indent=1))
+        with atomic_write(meta) as f:
+            f.write(json.dumps(settings, indent=1))
         return None
     if out.is_dir():
         raise PredictError(f"--out {str(out)!r} is a directory, expected a .jsonl file")
@@ -202,7 +203,8 @@ def _resume_point(out: Path, settings: dict, force: bool) -> int | None:
             break
     kept = "".join(lines[: len(whole)])
     if len(whole) < len(lines) or (kept and not kept.endswith("\n")):
-        atomic_write(out, kept if kept.endswith("\n") or not kept else kept + "\n")
+        with atomic_write(out) as f:
+            f.write(kept if kept.endswith("\n") or not kept else kept + "\n")
     return whole[-1] if whole else None
 
 

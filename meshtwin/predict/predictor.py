@@ -119,7 +119,10 @@ class BeamPredictor:
         benchmark's dt_mesh meshing and track fit). Its ``recall_frames`` play no role: the site
         twin holds the static part.
     mode : {"mesh", "point"}
-        Rank with Sionna RT on the meshes (default) or with the paper's point reflectors.
+        Rank with Sionna RT on the meshes (default) or with the paper's point reflectors (on
+        the frame's visible surfaces, without the recipe's completion steps, as the
+        benchmark's ``dt_point``; the frame's objects are not meshed, which changes no
+        reflector).
     sim_cfg : meshtwin.propagation.sionna_mesh.MeshSimConfig, optional
         Mesh-mode settings (default: the benchmark's, :func:`meshtwin.benchmark.twins.
         mesh_sim_config`).
@@ -165,6 +168,11 @@ class BeamPredictor:
         self.top_k = int(top_k)
         self.model = model
         self.sim_cfg = sim_cfg if sim_cfg is not None else mesh_sim_config(bench)
+        # the point mode reads the reflectors only: no completion (the benchmark's dt_point
+        # twin) and no meshes of the frame's objects (the same reflectors, without the time)
+        self.meshing = self.recipe.meshing
+        if mode == "point":
+            self.meshing = dataclasses.replace(self.recipe.per_frame().meshing, method="none")
         self.l2, self.l1 = self.site.l2, self.site.l1
         self.scene = None
         if mode == "mesh":
@@ -256,7 +264,7 @@ class BeamPredictor:
                     per,
                     frame.ds.site,
                     fix,
-                    meshing=self.recipe.meshing,
+                    meshing=self.meshing,
                     source=source,
                     sample_index=index,
                     ue_track_latlon_deg=track,

@@ -183,10 +183,10 @@ def build_twin(
         pts = points[inst.instance_id]
         is_ue = inst.instance_id == ue_id
         mesh: ReconstructedMesh | None = None
-        if len(pts):
+        if len(pts) and meshing.method != "none":
             mask = perception.instance_id == inst.instance_id
             mesh = mesh_object(mask, rng, camera, inst.class_name, meshing, name)
-        if mesh is None:
+        if mesh is None and meshing.method != "none":
             skipped.append(name)
         objects.append(
             TwinObject(

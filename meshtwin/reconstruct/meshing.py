@@ -87,8 +87,10 @@ class MeshingConfig:
 
     Attributes
     ----------
-    method : {"grid", "box"}
-        ``"grid"``: depth-grid triangulation (default); ``"box"``: upright boxes for every object.
+    method : {"grid", "box", "none"}
+        ``"grid"``: depth-grid triangulation (default); ``"box"``: upright boxes for every object;
+        ``"none"``: no meshes, only the point reflectors (all the point mode reads: its beams
+        are those of a meshed twin, without the meshing's time).
     rel_jump : float
         Drop a triangle whose vertex ranges differ by more than this fraction.
     min_component_share : float
@@ -135,8 +137,15 @@ class MeshingConfig:
     ue_from_image: bool = False
 
     def __post_init__(self) -> None:
-        if self.method not in ("grid", "box"):
-            raise ValueError(f"MeshingConfig.method must be 'grid' or 'box', got {self.method!r}")
+        if self.method not in ("grid", "box", "none"):
+            raise ValueError(
+                f"MeshingConfig.method must be 'grid', 'box' or 'none', got {self.method!r}"
+            )
+        if self.method == "none" and (self.completion != "visible" or self.ue_body):
+            raise ValueError(
+                "MeshingConfig.method 'none' builds no meshes to complete: it needs completion "
+                "'visible' and no UE body"
+            )
         if self.completion not in COMPLETION_MODES:
             raise ValueError(
                 f"MeshingConfig.completion must be one of {COMPLETION_MODES}, "

@@ -37,7 +37,7 @@ def test_the_predictor_builds_the_twin_of_build_with_a_site_twin(
     from meshtwin.workflows import perceive
 
     site_dir = site_twin.save(tmp_path / "site")
-    predictor = BeamPredictor(site_twin, _RECIPE, mode="point")
+    predictor = BeamPredictor(site_twin, _RECIPE, mode="mesh", sim_cfg=_CFG)
     predictor.observe(next(dataset_frames(tiny_ds)))  # the site twin's frame: its fix only
     for frame in _frames(tiny_ds):
         pred = predictor.predict(frame)
@@ -61,13 +61,29 @@ def test_the_predictor_builds_the_twin_of_build_with_a_site_twin(
 
 def test_point_and_mesh_beams_are_their_simulators(tiny_ds, site_twin):
     from meshtwin.propagation.point_reflector import simulate_point
+    from meshtwin.sitetwin.combine import twin_with_site
+    from meshtwin.ue_track import track_for_row
 
     site = tiny_ds.site
     point = BeamPredictor(site_twin, _RECIPE, mode="point", top_k=5)
+    point.observe(next(dataset_frames(tiny_ds)))
     mesh = BeamPredictor(site_twin, _RECIPE, mode="mesh", sim_cfg=_CFG, top_k=64)
+    static = {o.name for o in site_twin.twin.objects}
     for frame in _frames(tiny_ds):
         p = point.predict(frame)
-        ref = simulate_point(point.last_twin, site.l2.patterns, site.l1.patterns)
+        assert all(o.mesh is None for o in point.last_twin.objects if o.name not in static)
+        # the reflectors of the meshed per-frame twin: not meshing changes no beam
+        fix, track, _ = track_for_row(tiny_ds, frame.row, _RECIPE.gps_track_fixes)
+        meshed = twin_with_site(
+            site_twin,
+            _RECIPE.perceive(tiny_ds, frame.row),
+            site,
+            fix,
+            sample_index=frame.sample_index,
+            ue_track_latlon_deg=track,
+        )
+        assert any(o.mesh is not None for o in meshed.objects if o.name not in static)
+        ref = simulate_point(meshed, site.l2.patterns, site.l1.patterns)
         np.testing.assert_array_equal(p.l2_beams, np.argsort(-ref.l2_powers, kind="stable")[:5])
         np.testing.assert_array_equal(p.l2_power, ref.l2_powers[p.l2_beams])
         m = mesh.predict(frame)

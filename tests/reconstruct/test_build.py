@@ -252,6 +252,21 @@ def test_solids_and_boxes_are_closed(make_twin, config):
     assert closed >= 0.8 * sum(o.mesh is not None for o in twin.objects)
 
 
+def test_no_meshes_keeps_every_reflector(make_twin):
+    """``method="none"`` (the point mode's twin): no mesh, no "too small" note, the same
+    reflectors and UE as the meshed twin."""
+    meshed = make_twin(sample=1)
+    bare = make_twin(sample=1, meshing=MeshingConfig(method="none"))
+    assert all(o.mesh is None for o in bare.objects) and bare.summary()["skipped_meshes"] == 0
+    a, ga = meshed.reflectors()
+    b, gb = bare.reflectors()
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(ga, gb)
+    np.testing.assert_array_equal(meshed.ue_position_m, bare.ue_position_m)
+    with pytest.raises(ValueError, match="'none' builds no meshes to complete"):
+        MeshingConfig(method="none", completion="amodal")
+
+
 def test_the_ue_antenna_moves_onto_the_camera_ray_of_its_car(make_twin, tiny_ds):
     plain = make_twin(sample=2)
     moved = make_twin(sample=2, meshing=MeshingConfig(ue_from_image=True))
