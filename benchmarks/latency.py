@@ -70,7 +70,18 @@ def main() -> None:
     parser.add_argument("--perception", default="noisy", choices=["oracle", "noisy"])
     parser.add_argument("--noise", default="mild")
     parser.add_argument("--rays", type=int, default=None, help="mesh mode: rays per frame")
-    parser.add_argument("--reference-rays", type=int, default=None)
+    parser.add_argument("--max-depth", type=int, default=None, help="mesh mode: interactions")
+    parser.add_argument("--no-diffuse", action="store_true", help="mesh mode: no diffuse paths")
+    parser.add_argument("--no-diffraction", action="store_true", help="mesh mode: no diffraction")
+    parser.add_argument(
+        "--mesh-method", default=None, choices=["grid", "box"], help="the frame objects' meshes"
+    )
+    parser.add_argument(
+        "--reference-rays",
+        type=int,
+        default=None,
+        help="also run the benchmark's mesh settings with this many rays, and compare",
+    )
     args = parser.parse_args()
 
     from meshtwin.benchmark.protocol import BenchmarkConfig
@@ -99,28 +110,43 @@ def main() -> None:
     start = int(ds.index[rows[-1]]) + 1
     frames = list(dataset_frames(ds, start, args.frames))
 
-    def config(rays):
+    def config(rays, fast=True):
         cfg = mesh_sim_config(bench)
-        if rays is None:
-            return cfg
-        return dataclasses.replace(cfg, trace=dataclasses.replace(cfg.trace, samples_per_src=rays))
+        trace = {"samples_per_src": rays}
+        if fast:
+            trace |= {"max_depth": args.max_depth}
+            trace |= {"diffuse": False} if args.no_diffuse else {}
+            trace |= {"diffraction": False} if args.no_diffraction else {}
+        trace = {k: v for k, v in trace.items() if v is not None}
+        return dataclasses.replace(cfg, trace=dataclasses.replace(cfg.trace, **trace))
+
+    fast_recipe = recipe
+    if args.mesh_method:
+        meshing = dataclasses.replace(recipe.meshing, method=args.mesh_method)
+        fast_recipe = dataclasses.replace(recipe, meshing=meshing)
 
     results = {}
     for mode in args.modes:
         t0 = time.perf_counter()
-        predictor = BeamPredictor(st, recipe, mode=mode, sim_cfg=config(args.rays))
+        predictor = BeamPredictor(st, fast_recipe, mode=mode, sim_cfg=config(args.rays))
         for f in dataset_frames(ds, limit=None):  # the earlier frames' fixes, as in a live run
             if f.sample_index >= start:
                 break
             predictor.observe(f)
         setup = time.perf_counter() - t0
         preds, wall = _stream(predictor, frames)
-        rays = predictor.sim_cfg.trace.samples_per_src
-        name = f"{mode} mode" + (f", {rays} rays" if mode == "mesh" else "")
+        tr = predictor.sim_cfg.trace
+        name = f"{mode} mode" + (
+            f", {tr.samples_per_src} rays, depth {tr.max_depth}, diffuse {tr.diffuse}, "
+            f"diffraction {tr.diffraction}, meshes {fast_recipe.meshing.method}"
+            if mode == "mesh"
+            else ""
+        )
         print(f"\n{name}: predictor set up in {setup:.2f} s; streamed in {wall:.1f} s")
         results[mode] = _report(name, preds, ds)
     if args.reference_rays and "mesh" in results:
-        ref = BeamPredictor(st, recipe, mode="mesh", sim_cfg=config(args.reference_rays))
+        ref_cfg = config(args.reference_rays, fast=False)
+        ref = BeamPredictor(st, recipe, mode="mesh", sim_cfg=ref_cfg)
         for f in dataset_frames(ds, limit=None):
             if f.sample_index >= start:
                 break

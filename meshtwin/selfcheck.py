@@ -183,6 +183,11 @@ def _compare_with_analytic(tau_s, phi_deg, power, elapsed_s: float) -> list[Chec
             f"{elapsed_s:.2f} s (includes JIT compile; limit {TRACE_TIME_LIMIT_S:.0f} s)",
         )
     )
+    from meshtwin._sionna import DEVICE_ENV_VAR, rt_variant
+
+    out.append(
+        CheckResult("sionna device", True, f"Mitsuba variant {rt_variant()} ({DEVICE_ENV_VAR})")
+    )
     return out
 
 
