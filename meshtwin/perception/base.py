@@ -122,14 +122,16 @@ def boxes_from_masks(instance_id: NDArray) -> dict[int, tuple[float, float, floa
 
     Box edges are pixel edges: a single pixel (i, j) gives (j, i, j + 1, i + 1).
     """
-    out = {}
+    from scipy import ndimage
+
     ids = np.unique(instance_id[instance_id > 0])
-    for k in ids.tolist():
-        rows, cols = np.nonzero(instance_id == k)
-        out[int(k)] = (
-            float(cols.min()),
-            float(rows.min()),
-            float(cols.max() + 1),
-            float(rows.max() + 1),
-        )
+    if ids.size == 0:
+        return {}
+    # ids -> 1..n (ids can be large), then one pass over the image for every box
+    pos = np.searchsorted(ids, instance_id)
+    labels = np.where(instance_id > 0, pos + 1, 0)
+    out = {}
+    for k, box in zip(ids.tolist(), ndimage.find_objects(labels, max_label=ids.size), strict=True):
+        rows, cols = box
+        out[int(k)] = (float(cols.start), float(rows.start), float(cols.stop), float(rows.stop))
     return out
