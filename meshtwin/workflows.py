@@ -383,12 +383,7 @@ def _perceive_sample(
         gps_track_fixes=gps_track_fixes,
     )
     prepared = recipe.prepare(ds, row, model=model)
-    source = {
-        "dataset": str(Path(dataset).resolve()),
-        "index": int(index),
-        "perception": recipe.label,
-        "site": ds.site.to_dict(),
-    }
+    source = dict(recipe.source(ds, row), dataset=str(Path(dataset).resolve()))
     timings = {"load": t1 - t0, "perception": prepared.timings_s["perception"]}
     if recall_frames:
         source["recall"] = {"frames": int(recall_frames), "recalled": prepared.recall_notes}
