@@ -186,8 +186,6 @@ def _resume_point(out: Path, settings: dict, force: bool) -> int | None:
         with atomic_write(meta) as f:
             f.write(json.dumps(settings, indent=1))
         return None
-    if out.is_dir():
-        raise PredictError(f"--out {str(out)!r} is a directory, expected a .jsonl file")
     old = json.loads(meta.read_text()) if meta.exists() else None
     if old != settings:
         raise PredictError(
@@ -251,12 +249,16 @@ def _start_index(args: argparse.Namespace, predictor) -> int:
 
 
 def _frames(args: argparse.Namespace, begin: int):
-    """The frames from sample index ``begin`` on, and the dataset as it is now."""
+    """The frames from sample index ``begin`` on, and the dataset as it is now (None: a drop
+    folder without a readable frame yet)."""
     from meshtwin.data import read_dataset
     from meshtwin.predict import dataset_frames, follow_frames
 
-    ds = read_dataset(args.dataset, site=args.site)
     if args.follow:
+        try:  # a drop folder may hold no frame yet
+            ds = read_dataset(args.dataset, site=args.site)
+        except (ValueError, FileNotFoundError):
+            ds = None
         frames = follow_frames(
             args.dataset,
             site=args.site,
@@ -265,6 +267,7 @@ def _frames(args: argparse.Namespace, begin: int):
             idle_timeout_s=args.idle_timeout,
         )
     else:
+        ds = read_dataset(args.dataset, site=args.site)
         frames = dataset_frames(ds, begin)
     return frames, ds
 
@@ -279,9 +282,11 @@ def run(args: argparse.Namespace) -> int:
     if args.poll <= 0:
         raise PredictError(f"--poll must be > 0 seconds, got {args.poll}")
     out = Path(args.out)
+    if out.is_dir():
+        raise PredictError(f"--out {str(out)!r} is a directory, expected a .jsonl file")
+    predictor = _predictor(args, noise)  # the inputs are checked before --out is touched
     out.parent.mkdir(parents=True, exist_ok=True)
     after = _resume_point(out, _settings(args, noise), args.force)
-    predictor = _predictor(args, noise)
     begin = _start_index(args, predictor)
     done = 0
     if after is not None:
@@ -290,7 +295,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"meshtwin predict: resuming {out} after sample {after} ({done} lines kept)")
     frames, ds = _frames(args, begin)
     # the UE's track has seen every earlier frame's fix, as a predictor running since then has
-    for frame in dataset_frames(ds, limit=None):
+    for frame in dataset_frames(ds, limit=None) if ds is not None else ():
         if frame.sample_index >= begin:
             break
         predictor.observe(frame)

@@ -100,11 +100,16 @@ def _drop_folder(tiny_dataset, tmp_path, rows):
 
 
 def test_follow_predicts_frames_as_they_arrive(tiny_dataset, site, tmp_path):
-    drop, csv, lines = _drop_folder(tiny_dataset, tmp_path, 2)
+    """A drop folder that starts without a frame; the camera then writes the samples, the last
+    CSV line in two writes."""
+    drop, csv, lines = _drop_folder(tiny_dataset, tmp_path, 0)
 
-    def camera():  # the last sample arrives later, its CSV line in two writes
+    def camera():
         time.sleep(1.0)
         with csv.open("a") as f:
+            f.write("".join(lines[1:3]))
+            f.flush()
+            time.sleep(0.5)
             f.write(lines[3][:10])
             f.flush()
             time.sleep(0.3)
@@ -116,9 +121,18 @@ def test_follow_predicts_frames_as_they_arrive(tiny_dataset, site, tmp_path):
     argv = _argv(drop, site, out, "--follow", "--poll", "0.05", "--idle-timeout", "4")
     assert main(argv) == 0
     writer.join()
-    assert (
-        len(_lines(out)) == 2 and _lines(out)[-1]["sample_index"] > _lines(out)[0]["sample_index"]
-    )
+    first, last = _lines(out)  # the site twin's own frame is not predicted
+    assert last["sample_index"] > first["sample_index"]
+
+
+def test_out_as_a_folder_is_refused_before_anything_is_written(
+    tiny_dataset, site, tmp_path, capsys
+):
+    folder = tmp_path / "out.jsonl"
+    folder.mkdir()
+    assert main(_argv(tiny_dataset, site, folder)) == 2
+    assert "is a directory, expected a .jsonl file" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == [folder]
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
