@@ -69,7 +69,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                 group="perception",
             ),
             onnx_model_options(),
-            meshing_options(description="how the frame's vehicles, persons and UE are meshed"),
+            meshing_options(
+                description="mesh mode: how the frame's vehicles, persons and UE are meshed "
+                "(the point mode meshes nothing: its reflectors need no mesh)"
+            ),
         ],
     )
     p.add_argument("dataset", metavar="DATASET_DIR", help="DeepSense-layout scenario folder")
@@ -281,6 +284,10 @@ def run(args: argparse.Namespace) -> int:
         raise PredictError("--idle-timeout applies to --follow")
     if args.poll <= 0:
         raise PredictError(f"--poll must be > 0 seconds, got {args.poll}")
+    if args.mode == "point":
+        for flag, value in (("--rays", args.rays), ("--max-depth", args.max_depth)):
+            if value is not None:
+                raise PredictError(f"{flag} sets the mesh mode's tracer, not the point mode's")
     out = Path(args.out)
     if out.is_dir():
         raise PredictError(f"--out {str(out)!r} is a directory, expected a .jsonl file")

@@ -82,6 +82,7 @@ def test_other_settings_need_force(tiny_dataset, site, tmp_path, capsys):
         (["--idle-timeout", "3"], "--idle-timeout applies to --follow"),
         (["--noise", "mild"], "--noise applies to --perception noisy"),
         (["--follow", "--poll", "0"], "--poll must be > 0"),
+        (["--rays", "5000"], "--rays sets the mesh mode's tracer, not the point mode's"),
     ],
 )
 def test_bad_options(tiny_dataset, site, tmp_path, capsys, extra, message):
