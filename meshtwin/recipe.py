@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from meshtwin.perception.base import PerceptionResult
 from meshtwin.reconstruct.meshing import MeshingConfig
-from meshtwin.sample_twin import BuildError, frame_seed, track_warning
+from meshtwin.sample_io import BuildError, frame_seed, read_image, sidecar_perception, track_warning
 
 __all__ = ["PERCEPTION_BACKENDS", "RecipeInputs", "TwinRecipe"]
 
@@ -165,11 +165,7 @@ class TwinRecipe:
         model : meshtwin.perception.onnx.OnnxPerception, optional
             The ``onnx`` backend's models (required by it), run on the row's image.
         """
-        from meshtwin.sample_twin import _sidecar_perception
-
         if self.perception == "onnx":
-            from meshtwin.workflows import read_image
-
             if model is None:
                 raise BuildError("TwinRecipe: perception onnx needs its models")
             return model.run(read_image(ds[row].image_path, ds.site))
@@ -181,7 +177,7 @@ class TwinRecipe:
         k = ds.site.camera.intrinsics
         seed = self.frame_seed(int(ds.index[row]))
         shape = (k.height_px, k.width_px)
-        return _sidecar_perception(ds, row, self.perception, self.noise, seed, shape)
+        return sidecar_perception(ds, row, self.perception, self.noise, seed, shape)
 
     def prepare(
         self,

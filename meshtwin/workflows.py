@@ -12,12 +12,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
-from PIL import Image, UnidentifiedImageError
 
 from meshtwin.data.site import Site, load_site
 from meshtwin.perception.base import PerceptionError, PerceptionResult
-from meshtwin.perception.undistort import undistort_image
 from meshtwin.recipe import TwinRecipe
+from meshtwin.sample_io import read_image
 from meshtwin.sample_twin import (
     BuildError,
     frame_seed,
@@ -170,33 +169,6 @@ def check_ue_fix(latlon_deg, site: Site, where: str) -> NDArray:
             f"({bs_lat}, {bs_lon}); at most {MAX_UE_DISTANCE_M:.0f} m is accepted"
         )
     return fix
-
-
-def read_image(path: str | Path, site: Site) -> NDArray:
-    """Read an RGB image, check its size against the site's camera and undistort it with the
-    site's ``camera_lens_distortion`` (:func:`meshtwin.perception.undistort.undistort_image`).
-
-    Returns
-    -------
-    ndarray, shape (H, W, 3), uint8
-    """
-    p = Path(path)
-    if p.is_dir():
-        raise BuildError(f"image {str(p)!r} is a directory, expected an image file")
-    if not p.is_file():
-        raise BuildError(f"image {str(p)!r} does not exist")
-    try:
-        with Image.open(p) as im:
-            rgb = np.asarray(im.convert("RGB"))
-    except (UnidentifiedImageError, OSError) as err:
-        raise BuildError(f"image {str(p)!r} cannot be read: {err}") from None
-    k = site.camera.intrinsics
-    if rgb.shape[:2] != (k.height_px, k.width_px):
-        raise BuildError(
-            f"image {str(p)!r} is {rgb.shape[1]}x{rgb.shape[0]} px, but the site's camera is "
-            f"{k.width_px}x{k.height_px} px (fix the image or the site file's camera)"
-        )
-    return undistort_image(rgb, k, site.camera_lens_distortion)
 
 
 def _onnx_perception(models: OnnxModelFiles | None, site: Site):

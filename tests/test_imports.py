@@ -88,8 +88,8 @@ def test_the_cycle_finder_finds_a_planted_cycle():
 
 def test_the_graph_sees_lazy_imports():
     graph = import_graph()
-    # the benchmark imports the sample twin inside a function
-    assert "meshtwin.sample_twin" in graph["meshtwin.benchmark.twins"]
+    # the benchmark imports the twin recipe inside a function
+    assert "meshtwin.recipe" in graph["meshtwin.benchmark.twins"]
 
 
 def test_no_import_cycle_in_the_package():

@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from meshtwin.recipe import TwinRecipe
-from meshtwin.sample_twin import BuildError
+from meshtwin.sample_io import BuildError, track_warning
 
 __all__ = ["PREDICT_MODES", "STAGES", "BeamPrediction", "BeamPredictor", "PredictError"]
 
@@ -273,8 +273,6 @@ class BeamPredictor:
             raise PredictError(f"frame {index}: {err}") from None
         notes = [str(w.message) for w in caught]
         if track_info is not None and track_info.get("rejected"):
-            from meshtwin.sample_twin import track_warning
-
             notes.append(track_warning(track_info))
         t.append(time.perf_counter())
         powers, mode, fallback, t_edit = self._beam_powers(twin)
