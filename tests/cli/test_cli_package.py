@@ -19,6 +19,7 @@ NAMES = [
     "build",
     "build-site",
     "simulate",
+    "predict",
     "view",
     "calibrate",
     "adapt",
