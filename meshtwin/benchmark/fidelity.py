@@ -38,6 +38,8 @@ dataset's measured (noisy) powers. The built-in rows, top (best information) to 
 ``noisy_mild+all+exact_gps``  every completion step, built from the TRUE position of the
                 UE's GPS antenna as an error-free GPS fix: a diagnosis row (what the GPS error
                 and the UE identification it drives cost the twin), not a method
+``noisy_mild+all+no_road_users``  the ``dt_mesh`` twin without the frame's other vehicles and
+                persons: what the road users are worth to the twin (a diagnosis)
 ``gps_los``     GPS-LoS, a reference that needs no twin
 ``gps_los_track``  GPS-LoS at the ``dt_mesh`` twin's GPS track fit (the same fixes, no image):
                 what the track fit alone gives the GPS-LoS reference
@@ -377,10 +379,12 @@ def completion_row(
     recall: bool = False,
     track: bool | None = None,
     l2=None,
+    road_users: bool = True,
 ):
     """``recall``: the benchmark's recall of missed static objects; ``track``: the benchmark's
     GPS track fit of the UE position (default: with the recall, both read earlier frames);
-    ``l2``: the L2 codebook of the twin's beam powers (default: the site's)."""
+    ``l2``: the L2 codebook of the twin's beam powers (default: the site's); ``road_users``:
+    False leaves the frame's other vehicles and persons out of the twin."""
     track = recall if track is None else track
 
     def row(ctx: FidelityContext, rows: NDArray) -> NDArray:
@@ -403,6 +407,7 @@ def completion_row(
             recall_frames=recall_frames,
             gps_track_fixes=cfg.mesh_gps_track_fixes if track else 1,
             l2=l2,
+            road_users=road_users,
         )
 
     return row
@@ -423,6 +428,7 @@ dt_mesh_row = functools.partial(completion_row, "noisy", False, _ALL, recall=Tru
 register_row("noisy_mild+all+coherent")(dt_mesh_row("coherent"))
 register_row("noisy_mild+all+hedged")(dt_mesh_row(ranking="hedged"))
 register_row("noisy_mild+all+exact_gps")(dt_mesh_row(exact_gps=True))
+register_row("noisy_mild+all+no_road_users")(dt_mesh_row(road_users=False))
 
 
 def steer_at_fixes(ctx: FidelityContext, fixes_latlon_deg: NDArray, l2=None) -> NDArray:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["SITE_TWIN_FRAMES", "exact_fix_latlon_deg", "mesh_twin_rankings"]
+__all__ = ["SITE_TWIN_FRAMES", "exact_fix_latlon_deg", "mesh_twin_rankings", "without_road_users"]
 
 
 #: Frames a site-twin row fuses per sample: the latest rows recorded before the sample.
@@ -31,6 +31,20 @@ def exact_fix_latlon_deg(ctx, row: int, antenna: str = "gps") -> NDArray:
     enu = np.asarray(side[key], dtype=np.float64)[:2]
     lat, lon, _ = enu_to_latlon(enu, *ctx.ds.site.bs_latlon_deg)
     return np.array([float(lat), float(lon)])
+
+
+def without_road_users(twin):
+    """The twin without its road users: every vehicle and person but the UE's own car (and the
+    UE body standing for it) left out, parked or moving; the static classes stay. A diagnosis:
+    what the frame's other vehicles and persons are worth to the twin."""
+    import dataclasses
+
+    from meshtwin.sitetwin.fusion import DYNAMIC_CLASSES
+
+    keep = tuple(
+        o for o in twin.objects if o.is_ue or o.ue_body or o.class_name not in DYNAMIC_CLASSES
+    )
+    return dataclasses.replace(twin, objects=keep)
 
 
 def _frame_twin(
@@ -106,6 +120,7 @@ def mesh_twin_rankings(
     recall_frames: int = 0,
     gps_track_fixes: int = 1,
     l2=None,
+    road_users: bool = True,
 ) -> NDArray:
     """Beams of each row's twin ranked by its mesh-mode beam powers (point-mode fallback).
 
@@ -117,7 +132,8 @@ def mesh_twin_rankings(
     ``recall_frames``: recall missed static objects from that many earlier rows (per-frame twins
     only: a site twin fuses its static part from earlier frames anyway); ``gps_track_fixes``:
     place the UE at a fit through that many latest fixes of its pass (per-frame twins only);
-    ``l2``: the L2 codebook the twin's beam powers are formed with (default: the site's)."""
+    ``l2``: the L2 codebook the twin's beam powers are formed with (default: the site's);
+    ``road_users=False``: the twin :func:`without_road_users`."""
     from meshtwin.benchmark.twins import mesh_ranks
 
     l2, l1 = ctx.ds.site.l2 if l2 is None else l2, ctx.ds.site.l1
@@ -131,6 +147,8 @@ def mesh_twin_rankings(
     out = []
     for r in rows:
         twin = make(ctx, int(r), perception, noise, meshing, recall_frames, gps_track_fixes)
+        if not road_users:
+            twin = without_road_users(twin)
         ctx.notes.setdefault(int(r), {})[f"{ctx.current}_ue_seen"] = bool(twin.ue_seen)
         alt = {} if ranking is None else {ranking: None}
         rank = mesh_ranks(twin, l2, l1, sim_cfg, None, flags, alt)[1]

@@ -72,7 +72,8 @@ def test_the_json_has_the_documented_shape(ladder, capsys):
     expected += ["oracle+site+amodal+ue_body+ue_image", "noisy_mild", "noisy_mild+all+no_recall"]
     expected += ["noisy_mild+all+no_track", "noisy_mild+all"]
     expected += ["noisy_mild+site+all", "noisy_mild+all+coherent", "noisy_mild+all+hedged"]
-    expected += ["noisy_mild+all+exact_gps", "gps_los", "gps_los_track", "gps_los_exact"]
+    expected += ["noisy_mild+all+exact_gps", "noisy_mild+all+no_road_users"]
+    expected += ["gps_los", "gps_los_track", "gps_los_exact"]
     expected += ["noisy_mild+all+los_only"]
     assert names == expected
     keys = {"name", "n", "dba", "top1", "p50_top1_db", "p95_top1_db", "dba_by_condition"}
@@ -338,3 +339,23 @@ def test_the_ladder_orders_its_rows_as_their_information(ladder, tiny_ds):
     assert loss["oracle+site+amodal+ue_body+ue_image"] <= loss["noisy_mild+site+all"] + tol, loss
     assert loss["oracle"] <= loss["noisy_mild"] + tol, loss
     assert all(v >= 0.0 for v in loss.values())
+
+
+def test_without_road_users_keeps_the_ue_car_and_the_static_classes(tiny_ds):
+    from meshtwin.benchmark.fidelity_twins import without_road_users
+    from meshtwin.reconstruct.meshing import MeshingConfig
+    from meshtwin.sample_twin import twin_for_sample
+    from meshtwin.sitetwin.fusion import DYNAMIC_CLASSES
+
+    meshing = MeshingConfig(completion="amodal", ue_body=True)
+    for row in range(len(tiny_ds)):
+        twin = twin_for_sample(tiny_ds, row, meshing=meshing)
+        bare = without_road_users(twin)
+        kept = {o.name for o in bare.objects}
+        for o in twin.objects:
+            users = o.class_name in DYNAMIC_CLASSES and not (o.is_ue or o.ue_body)
+            assert (o.name in kept) != users, o.name
+        assert len(bare.objects) < len(twin.objects)  # the tiny street has other cars
+        assert any(o.ue_body for o in bare.objects) == any(o.ue_body for o in twin.objects)
+        assert bare.ue_object_id == twin.ue_object_id
+        np.testing.assert_array_equal(bare.ue_position_m, twin.ue_position_m)
