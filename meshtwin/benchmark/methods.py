@@ -538,12 +538,9 @@ def _calibrated_ranks(twin, l2, l1, sim_cfg, materials, gain_db):
     """One test twin simulated with the fitted materials: its (L2, L1) beam ranks, best first
     (int arrays of shape (64,), (6,)), or None where the mesh mode cannot run or finds no path.
     A pure function of its arguments, run on a cluster worker (or in this process)."""
-    from meshtwin.propagation.sionna_mesh import MeshSimulator, UEInsideMeshError
+    from meshtwin.propagation.sionna_mesh import MeshSimulator, simulate_or_why
 
-    try:
-        res = MeshSimulator(twin, l2, l1, sim_cfg, materials, gain_db).simulate()
-    except UEInsideMeshError:
-        return None
-    if res.num_paths == 0:
+    res, why = simulate_or_why(MeshSimulator(twin, l2, l1, sim_cfg, materials, gain_db))
+    if why is not None:
         return None
     return np.argsort(-res.l2_powers, kind="stable"), np.argsort(-res.l1_powers, kind="stable")

@@ -146,15 +146,11 @@ def mesh_ranks(twin, l2, l1, sim_cfg, point_profile, flags: dict, alternatives: 
     :data:`ALTERNATIVE_RANKINGS`) receives the (L2, L1) ranks of :func:`alternative_ranks` from
     the same paths (the fallback's ranks where it applies)."""
     from meshtwin.propagation.point_reflector import simulate_point
-    from meshtwin.propagation.sionna_mesh import MeshSimulator, UEInsideMeshError
+    from meshtwin.propagation.sionna_mesh import MeshSimulator, simulate_or_why
 
-    try:
-        res = MeshSimulator(twin, l2, l1, sim_cfg).simulate()
-    except UEInsideMeshError:
-        flags["ue_inside_mesh"] += 1
-        res = None
-    if res is None or res.num_paths == 0:
-        flags["no_paths"] += int(res is not None)
+    res, why = simulate_or_why(MeshSimulator(twin, l2, l1, sim_cfg))
+    if why is not None:
+        flags[why] += 1
         if point_profile is None:
             point_profile = simulate_point(twin, l2.patterns, l1.patterns).profile
         ranks = _ranks_of_profile(point_profile, l2, l1)

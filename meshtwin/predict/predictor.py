@@ -214,16 +214,14 @@ class BeamPredictor:
         """The UE's fitted position from this frame's fix and its pass's latest earlier ones."""
         from meshtwin.ue_track import fit_pass_track
 
-        own = frame.ue_latlon_deg
         n = self.recipe.gps_track_fixes
         history = self._remember(frame)
-        if n == 1:
-            fix, track, _ = fit_pass_track(self.site, own, own[-1:], [""], [0], 1)
-            return fix, track, None
         index = np.array([h[0] for h in history])
-        stamps = [h[1] for h in history]
         newest = np.stack([h[2] for h in history])
-        return fit_pass_track(self.site, own, newest, stamps, index, n)
+        fix, track, info = fit_pass_track(
+            self.site, frame.ue_latlon_deg, newest, [h[1] for h in history], index, n
+        )
+        return fix, track, info if n > 1 else None
 
     def predict(self, frame) -> BeamPrediction:
         """The best beams of one frame.
@@ -272,8 +270,9 @@ class BeamPredictor:
         except SiteMismatchError as err:
             raise PredictError(f"frame {index}: {err}") from None
         notes = [str(w.message) for w in caught]
-        if track_info is not None and track_info.get("rejected"):
-            notes.append(track_warning(track_info))
+        note = track_warning(track_info)
+        if note:
+            notes.append(note)
         t.append(time.perf_counter())
         powers, mode, fallback, t_edit = self._beam_powers(twin)
         t.append(t_edit)
@@ -306,18 +305,13 @@ class BeamPredictor:
         mesh mode with the benchmark's fallback to the point mode where it cannot run or finds
         no path."""
         from meshtwin.propagation.point_reflector import simulate_point
-        from meshtwin.propagation.sionna_mesh import UEInsideMeshError
+        from meshtwin.propagation.sionna_mesh import simulate_or_why
 
         fallback = None
         if self.scene is not None:
             simulator = self.scene.simulator(twin)
             t_edit = time.perf_counter()
-            try:
-                res = simulator.simulate()
-            except UEInsideMeshError:
-                res, fallback = None, "ue_inside_mesh"
-            if res is not None and res.num_paths == 0:
-                res, fallback = None, "no_paths"
+            res, fallback = simulate_or_why(simulator)
             if res is not None:
                 return (res.l2_powers, res.l1_powers), "mesh", None, t_edit
         else:

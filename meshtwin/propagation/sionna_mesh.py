@@ -27,11 +27,13 @@ from meshtwin.propagation.wideband import wideband_channel
 
 __all__ = [
     "COMBINING_MODES",
+    "MESH_FALLBACKS",
     "MESH_TRACE_DEFAULTS",
     "MeshSimConfig",
     "MeshSimulator",
     "UEInsideMeshError",
     "beam_powers_of_paths",
+    "simulate_or_why",
 ]
 
 #: How the mesh mode adds paths up in a beam (:attr:`MeshSimConfig.combining`).
@@ -251,6 +253,24 @@ class MeshSimulator:
             path_vertices_m=paths.path_vertices(),
             path_coefficients=coefficients,
         )
+
+
+#: Why the mesh mode cannot serve a twin (:func:`simulate_or_why`): the UE antenna inside a
+#: closed mesh, or no path found.
+MESH_FALLBACKS = ("ue_inside_mesh", "no_paths")
+
+
+def simulate_or_why(simulator: MeshSimulator) -> tuple[SimulationResult | None, str | None]:
+    """``simulator.simulate()`` where the mesh mode can serve the twin, else ``(None, why)``
+    with ``why`` one of :data:`MESH_FALLBACKS`: the rule every caller that falls back to the
+    point mode (or skips the twin) applies."""
+    try:
+        res = simulator.simulate()
+    except UEInsideMeshError:
+        return None, "ue_inside_mesh"
+    if res.num_paths == 0:
+        return None, "no_paths"
+    return res, None
 
 
 def beam_powers_of_paths(

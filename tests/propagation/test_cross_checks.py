@@ -67,6 +67,26 @@ def test_ue_inside_a_mesh_is_refused(make_twin):
         MeshSimulator(twin, L2, L1, MeshSimConfig.of(max_depth=1)).simulate()
 
 
+def test_simulate_or_why_names_the_fallback(make_twin):
+    from meshtwin.propagation.sionna_mesh import MESH_FALLBACKS, simulate_or_why
+
+    inside = MeshSimulator(_plate_twin(make_twin, [8.02, 10.0, 3.0]), L2, L1)
+    assert simulate_or_why(inside) == (None, "ue_inside_mesh")
+    res, why = simulate_or_why(
+        MeshSimulator(
+            _plate_twin(make_twin, [0.0, 20.0, 5.0]), L2, L1, MeshSimConfig.of(max_depth=1)
+        )
+    )
+    assert why is None and res.num_paths > 0
+
+    class NoPaths:  # a tracer that found nothing
+        def simulate(self):
+            return type("R", (), {"num_paths": 0})()
+
+    assert simulate_or_why(NoPaths()) == (None, "no_paths")
+    assert MESH_FALLBACKS == ("ue_inside_mesh", "no_paths")
+
+
 def test_mesh_mode_reproduces_the_true_best_beam(tiny_ds, make_twin):
     agree = []
     for row in range(len(tiny_ds)):
