@@ -169,7 +169,7 @@ class TwinRecipe:
             if model is None:
                 raise BuildError("TwinRecipe: perception onnx needs its models")
             return model.run(read_image(ds[row].image_path, ds.site))
-        if ds.sidecar_paths is None or ds.sidecar_paths[row] is None:
+        if ds.sidecar_paths[row] is None:
             raise BuildError(
                 f"perception {self.perception!r} reads the ground-truth sidecars of synthetic "
                 f"data; {ds.root} has none (use onnx models)"

@@ -176,9 +176,9 @@ def _settings(args: argparse.Namespace, noise: str) -> dict:
     }
 
 
-def _resume_point(out: Path, settings: dict, force: bool) -> int | None:
-    """The last sample index of an earlier run's whole lines (None: start afresh); a torn last
-    line (a killed run) is cut off."""
+def _resume_point(out: Path, settings: dict, force: bool) -> tuple[int | None, int]:
+    """The last sample index of an earlier run's whole lines (None: start afresh) and their
+    number; a torn last line (a killed run) is cut off."""
     from meshtwin._io import atomic_write
     from meshtwin.predict import PredictError
 
@@ -188,7 +188,7 @@ def _resume_point(out: Path, settings: dict, force: bool) -> int | None:
             path.unlink(missing_ok=True)
         with atomic_write(meta) as f:
             f.write(json.dumps(settings, indent=1))
-        return None
+        return None, 0
     old = json.loads(meta.read_text()) if meta.exists() else None
     if old != settings:
         raise PredictError(
@@ -206,7 +206,7 @@ def _resume_point(out: Path, settings: dict, force: bool) -> int | None:
     if len(whole) < len(lines) or (kept and not kept.endswith("\n")):
         with atomic_write(out) as f:
             f.write(kept if kept.endswith("\n") or not kept else kept + "\n")
-    return whole[-1] if whole else None
+    return (whole[-1] if whole else None), len(whole)
 
 
 def _predictor(args: argparse.Namespace, noise: str):
@@ -219,7 +219,8 @@ def _predictor(args: argparse.Namespace, noise: str):
     from meshtwin.sitetwin import SiteTwin
     from meshtwin.workflows import _onnx_perception
 
-    bench = BenchmarkConfig(scenarios=())
+    tracer = {"mesh_max_depth": args.max_depth, "mesh_samples_per_src": args.rays}
+    bench = BenchmarkConfig(scenarios=(), **{k: v for k, v in tracer.items() if v is not None})
     site_twin = SiteTwin.load(args.site_twin)
     site = load_site(args.site) if args.site else None
     recipe = TwinRecipe(
@@ -229,16 +230,10 @@ def _predictor(args: argparse.Namespace, noise: str):
         meshing=meshing_config(args),
         gps_track_fixes=args.gps_track or bench.mesh_gps_track_fixes,
     )
-    cfg = mesh_sim_config(bench)
-    trace = {"max_depth": args.max_depth, "samples_per_src": args.rays}
-    trace = {k: v for k, v in trace.items() if v is not None}
-    if trace:
-        import dataclasses
-
-        cfg = dataclasses.replace(cfg, trace=dataclasses.replace(cfg.trace, **trace))
     model = None
     if args.perception == "onnx":
         model = _onnx_perception(_models(args), site or site_twin.site)
+    cfg = mesh_sim_config(bench)
     return BeamPredictor(
         site_twin, recipe, mode=args.mode, sim_cfg=cfg, top_k=args.top_k, model=model, site=site
     )
@@ -293,12 +288,10 @@ def run(args: argparse.Namespace) -> int:
         raise PredictError(f"--out {str(out)!r} is a directory, expected a .jsonl file")
     predictor = _predictor(args, noise)  # the inputs are checked before --out is touched
     out.parent.mkdir(parents=True, exist_ok=True)
-    after = _resume_point(out, _settings(args, noise), args.force)
+    after, done = _resume_point(out, _settings(args, noise), args.force)
     begin = _start_index(args, predictor)
-    done = 0
     if after is not None:
         begin = max(begin, after + 1)
-        done = len(out.read_text().splitlines())
         print(f"meshtwin predict: resuming {out} after sample {after} ({done} lines kept)")
     frames, ds = _frames(args, begin)
     # the UE's track has seen every earlier frame's fix, as a predictor running since then has
